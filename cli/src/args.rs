@@ -1,0 +1,47 @@
+//! Subcommands and their flags.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// The job failed (bad input, nothing to do, I/O error).
+pub const EXIT_FAILURE: u8 = 1;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "mmslam",
+    version,
+    about = "Multi-LiDAR-inertial odometry and mapping from recorded bags"
+)]
+pub struct Cli {
+    /// More log output (-v debug, -vv trace). RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Print the default configuration.
+    Config {
+        #[command(subcommand)]
+        action: ConfigAction,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum ConfigAction {
+    /// Print the default configuration (TOML).
+    PrintDefault,
+}
+
+pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Config {
+            action: ConfigAction::PrintDefault,
+        } => {
+            println!("# mmslam default configuration");
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
