@@ -19,6 +19,7 @@ pub mod calib;
 pub mod decode;
 pub mod error;
 pub mod geom;
+pub mod imu;
 pub mod report;
 pub mod time;
 
