@@ -21,6 +21,7 @@ pub mod error;
 pub mod geom;
 pub mod imu;
 pub mod report;
+pub mod solver;
 pub mod time;
 
 pub use error::{Error, Result};

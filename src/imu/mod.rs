@@ -23,7 +23,7 @@ pub mod propagate;
 pub mod types;
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
 
 pub use init::{ImuInit, ImuInitParams, initialize};
 pub use preint::{Delta, PreintParams, Preintegration};

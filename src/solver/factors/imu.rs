@@ -1,0 +1,149 @@
+//! The IMU preintegration factor between states i and j (Forster eq. 45; the IMU term of the
+//! paper's eq. 9; LIO-Livox `Cost_NavState_PRV_Bias` without its bias part, anchors 3.A.8).
+//!
+//! Keys `[pose_i, vel_i, bias_i, pose_j, vel_j]`; the bias random walk is a separate
+//! [`super::BiasRandomWalkFactor`]. With the preintegrated mean corrected to `bias_i`
+//! (`dR, dv, dp`), residual order `[rotation, position, velocity]`:
+//! - `r_R = Log(dR^T R_i^T R_j)`
+//! - `r_p = R_i^T (p_j - p_i - v_i dt - g dt^2 / 2) - dp`
+//! - `r_v = R_i^T (v_j - v_i - g dt) - dv`
+//!
+//! whitened by `L^-1` with `L L^T` the preintegration covariance (same order).
+
+use super::{dyn_mat, sqrt_information};
+use crate::geom::lie::{exp_so3, hat, log_so3, right_jacobian_inv_so3, right_jacobian_so3};
+use crate::imu::Preintegration;
+use crate::solver::factor::{Factor, Linearization};
+use crate::solver::variable::{Value, VarId, VarKind};
+use nalgebra::{DMatrix, DVector, SMatrix, Vector3};
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct ImuFactor {
+    keys: [VarId; 5],
+    preint: Preintegration,
+    gravity: Vector3<f64>,
+    sqrt_info: DMatrix<f64>,
+}
+
+/// The keys of one IMU factor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ImuKeys {
+    pub pose_i: VarId,
+    pub vel_i: VarId,
+    pub bias_i: VarId,
+    pub pose_j: VarId,
+    pub vel_j: VarId,
+}
+
+impl ImuFactor {
+    /// `None` when the preintegration covariance is not positive definite (an empty interval).
+    pub fn new(keys: ImuKeys, preint: Preintegration, gravity: Vector3<f64>) -> Option<Self> {
+        let sqrt_info = sqrt_information(&dyn_mat(preint.covariance()))?;
+        let k = [
+            keys.pose_i,
+            keys.vel_i,
+            keys.bias_i,
+            keys.pose_j,
+            keys.vel_j,
+        ];
+        Some(ImuFactor {
+            keys: k,
+            preint,
+            gravity,
+            sqrt_info,
+        })
+    }
+
+    pub fn preintegration(&self) -> &Preintegration {
+        &self.preint
+    }
+
+    /// Replaces the preintegration (after `repropagate`), recomputing the whitening.
+    pub fn set_preintegration(&mut self, preint: Preintegration) -> Option<()> {
+        self.sqrt_info = sqrt_information(&dyn_mat(preint.covariance()))?;
+        self.preint = preint;
+        Some(())
+    }
+}
+
+impl Factor for ImuFactor {
+    fn keys(&self) -> &[VarId] {
+        &self.keys
+    }
+    fn kinds(&self) -> Vec<VarKind> {
+        vec![
+            VarKind::Pose,
+            VarKind::Vec3,
+            VarKind::Bias,
+            VarKind::Pose,
+            VarKind::Vec3,
+        ]
+    }
+    fn dim(&self) -> usize {
+        9
+    }
+    fn linearize(&self, values: &[&Value]) -> Option<Linearization> {
+        let ti = values.first()?.as_pose()?;
+        let vi = values.get(1)?.as_vec3()?;
+        let bi = values.get(2)?.as_bias()?;
+        let tj = values.get(3)?.as_pose()?;
+        let vj = values.get(4)?.as_vec3()?;
+        let dt = self.preint.dt_s();
+        let g = &self.gravity;
+        let d = self.preint.correct(bi);
+        let jac = self.preint.jacobians();
+        let dbg = bi.gyro - self.preint.bias_lin().gyro;
+        let ri_t = ti.rotation.inverse().to_rotation_matrix().into_inner();
+        let rj = tj.rotation.to_rotation_matrix().into_inner();
+        let (pi, pj) = (ti.translation.vector, tj.translation.vector);
+        let e_p = ri_t * (pj - pi - vi * dt - 0.5 * dt * dt * g);
+        let e_v = ri_t * (vj - vi - g * dt);
+        let r_r = log_so3(&(d.rotation.inverse() * ti.rotation.inverse() * tj.rotation));
+        let jri = right_jacobian_inv_so3(&r_r);
+        let mut r = SMatrix::<f64, 9, 1>::zeros();
+        r.fixed_rows_mut::<3>(0).copy_from(&r_r);
+        r.fixed_rows_mut::<3>(3).copy_from(&(e_p - d.position));
+        r.fixed_rows_mut::<3>(6).copy_from(&(e_v - d.velocity));
+
+        let mut j_pose_i = SMatrix::<f64, 9, 6>::zeros();
+        j_pose_i
+            .fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(-jri * rj.transpose() * ri_t.transpose()));
+        j_pose_i.fixed_view_mut::<3, 3>(3, 0).copy_from(&hat(&e_p));
+        j_pose_i.fixed_view_mut::<3, 3>(6, 0).copy_from(&hat(&e_v));
+        j_pose_i.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-ri_t));
+        let mut j_vel_i = SMatrix::<f64, 9, 3>::zeros();
+        j_vel_i
+            .fixed_view_mut::<3, 3>(3, 0)
+            .copy_from(&(-ri_t * dt));
+        j_vel_i.fixed_view_mut::<3, 3>(6, 0).copy_from(&(-ri_t));
+        let mut j_bias = SMatrix::<f64, 9, 6>::zeros();
+        let exp_r_t = exp_so3(&r_r).inverse().to_rotation_matrix().into_inner();
+        let j_rot_bg = -jri * exp_r_t * right_jacobian_so3(&(jac.r_bg * dbg)) * jac.r_bg;
+        j_bias.fixed_view_mut::<3, 3>(0, 0).copy_from(&j_rot_bg);
+        j_bias.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-jac.p_bg));
+        j_bias.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-jac.p_ba));
+        j_bias.fixed_view_mut::<3, 3>(6, 0).copy_from(&(-jac.v_bg));
+        j_bias.fixed_view_mut::<3, 3>(6, 3).copy_from(&(-jac.v_ba));
+        let mut j_pose_j = SMatrix::<f64, 9, 6>::zeros();
+        j_pose_j.fixed_view_mut::<3, 3>(0, 0).copy_from(&jri);
+        j_pose_j.fixed_view_mut::<3, 3>(3, 3).copy_from(&ri_t);
+        let mut j_vel_j = SMatrix::<f64, 9, 3>::zeros();
+        j_vel_j.fixed_view_mut::<3, 3>(6, 0).copy_from(&ri_t);
+
+        let s = &self.sqrt_info;
+        Some(Linearization {
+            residual: s * DVector::from_column_slice(r.as_slice()),
+            jacobians: vec![
+                s * dyn_mat(&j_pose_i),
+                s * dyn_mat(&j_vel_i),
+                s * dyn_mat(&j_bias),
+                s * dyn_mat(&j_pose_j),
+                s * dyn_mat(&j_vel_j),
+            ],
+        })
+    }
+    fn name(&self) -> &'static str {
+        "imu"
+    }
+}
