@@ -16,10 +16,13 @@
 //! - units are SI and carried in names where ambiguous (`max_range_m`, `time_offset_s`).
 
 pub mod calib;
+pub mod config;
 pub mod decode;
+pub mod deskew;
 pub mod error;
 pub mod geom;
 pub mod report;
+pub mod sync;
 pub mod time;
 
 pub use error::{Error, Result};

@@ -40,7 +40,9 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Config {
             action: ConfigAction::PrintDefault,
         } => {
-            println!("# mmslam default configuration");
+            let text = mmslam::config::Config::default().to_toml_string()?;
+            println!("# mmslam default configuration: every key, with its default value\n");
+            print!("{text}");
             Ok(ExitCode::SUCCESS)
         }
     }

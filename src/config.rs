@@ -1,0 +1,72 @@
+//! `mmslam.toml`: algorithm tuning, one section per stage. Each stage owns its `Params` struct and
+//! its defaults (`Default` impl); this module only composes, loads and validates them.
+//! Rig facts (extrinsics, offsets, IMU noise) live in `rig.toml`, run options on the CLI.
+
+use crate::deskew::DeskewParams;
+use crate::error::{Error, Result};
+use crate::sync::SyncParams;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The whole configuration. Unknown keys anywhere are errors that name the key.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    pub sync: SyncParams,
+    pub deskew: DeskewParams,
+}
+
+impl Config {
+    pub fn load(path: &Path) -> Result<Config> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Config::from_toml_str(&text).map_err(|e| Error::Config(format!("{}: {e}", path.display())))
+    }
+
+    pub fn from_toml_str(text: &str) -> Result<Config> {
+        let cfg: Config = toml::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The configuration as TOML (what `mmslam config print-default` prints).
+    pub fn to_toml_string(&self) -> Result<String> {
+        toml::to_string(self).map_err(|e| Error::Config(e.to_string()))
+    }
+
+    /// Range checks that serde cannot express.
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("sync.max_latency_s", self.sync.max_latency_s),
+            ("sync.nominal_sweep_s", self.sync.nominal_sweep_s),
+            ("sync.dropout_s", self.sync.dropout_s),
+            ("deskew.table_step_s", self.deskew.table_step_s),
+        ];
+        for (key, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Config(format!(
+                    "{key} = {v} must be a positive number"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_roundtrips_through_toml() {
+        let text = Config::default().to_toml_string().unwrap();
+        assert_eq!(Config::from_toml_str(&text).unwrap(), Config::default());
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let err = Config::from_toml_str("[sync]\nmax_latency = 1.0\n").unwrap_err();
+        assert!(err.to_string().contains("max_latency"), "{err}");
+        let err = Config::from_toml_str("[sync]\nmax_latency_s = -1.0\n").unwrap_err();
+        assert!(err.to_string().contains("sync.max_latency_s"), "{err}");
+    }
+}
