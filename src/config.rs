@@ -4,6 +4,7 @@
 
 use crate::deskew::DeskewParams;
 use crate::error::{Error, Result};
+use crate::keyframe::KeyframeParams;
 use crate::sync::SyncParams;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -14,6 +15,7 @@ use std::path::Path;
 pub struct Config {
     pub sync: SyncParams,
     pub deskew: DeskewParams,
+    pub keyframes: KeyframeParams,
 }
 
 impl Config {
@@ -40,6 +42,15 @@ impl Config {
             ("sync.nominal_sweep_s", self.sync.nominal_sweep_s),
             ("sync.dropout_s", self.sync.dropout_s),
             ("deskew.table_step_s", self.deskew.table_step_s),
+            (
+                "keyframes.min_translation_m",
+                self.keyframes.min_translation_m,
+            ),
+            (
+                "keyframes.min_rotation_rad",
+                self.keyframes.min_rotation_rad,
+            ),
+            ("keyframes.max_interval_s", self.keyframes.max_interval_s),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {

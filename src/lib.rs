@@ -21,6 +21,7 @@ pub mod decode;
 pub mod deskew;
 pub mod error;
 pub mod geom;
+pub mod keyframe;
 pub mod report;
 pub mod sync;
 pub mod time;
