@@ -16,12 +16,16 @@
 //! - units are SI and carried in names where ambiguous (`max_range_m`, `time_offset_s`).
 
 pub mod calib;
+pub mod config;
 pub mod decode;
+pub mod deskew;
 pub mod error;
 pub mod geom;
 pub mod imu;
+pub mod keyframe;
 pub mod report;
 pub mod solver;
+pub mod sync;
 pub mod time;
 
 pub use error::{Error, Result};

@@ -124,8 +124,9 @@ impl Prefix {
     }
 }
 
-/// Initializes from raw decoded samples (sorted by time; sensor clock is fine, the times are
-/// only used for window lengths and reported after the rig's offset is applied).
+/// Initializes from decoded samples (sorted by time, accelerations still raw). The times are
+/// only used for window lengths and reported unchanged (pass `sync::Sweep::imu` samples, or
+/// raw ones in the sensor clock).
 pub fn initialize(
     samples: &[ImuSample],
     calib: &ImuCalib,
@@ -152,8 +153,8 @@ pub fn initialize(
         world_from_body: gravity_aligned(&accel),
         bias: Bias { gyro, accel: along },
         accel_scale: scale,
-        window_start: first.offset_secs(calib.time_offset_s),
-        window_end: last.offset_secs(calib.time_offset_s),
+        window_start: first,
+        window_end: last,
         samples_used: best.count,
         gyro_std_rad_s: best.gyro_std,
         accel_std_m_s2: accel_std,

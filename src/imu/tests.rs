@@ -269,8 +269,8 @@ fn check_translational_mc(
             acc[k] += e * e;
         }
     }
-    for k in 0..6 {
-        let ratio = acc[k] / runs as f64 / p.covariance()[(k + 3, k + 3)];
+    for (k, sum) in acc.iter().enumerate() {
+        let ratio = sum / runs as f64 / p.covariance()[(k + 3, k + 3)];
         assert!(
             (0.7..1.4).contains(&ratio),
             "translational component {k}: MC/model = {ratio}"
@@ -397,4 +397,23 @@ fn init_reports_a_restless_start() {
         )
         .is_err()
     );
+}
+
+#[test]
+fn measurements_are_scaled_once_and_bad_samples_skipped() {
+    let good = ImuSample {
+        t: Stamp(T0),
+        gyro_rad_s: Vector3::new(0.1, 0.0, 0.0),
+        accel_raw: Vector3::new(0.0, 0.0, 1.0),
+    };
+    let bad = ImuSample {
+        accel_raw: Vector3::new(f64::NAN, 0.0, 1.0),
+        ..good
+    };
+    let c = calib(AccelUnit::G);
+    let scale = accel_scale(c.accel_unit, c.gravity_m_s2, None).unwrap();
+    let (m, skipped) = to_measurements(&[good, bad, good], &c, scale);
+    assert_eq!((m.len(), skipped), (2, 1));
+    assert_eq!(m[0].accel.0.z, 9.80665);
+    assert_eq!(m[0].t, Stamp(T0));
 }

@@ -5,7 +5,8 @@
 //!
 //! Public API (math conventions in `docs/estimator.md`):
 //! - [`VarId`] (ordered key), [`Value`]`::{Pose, Vec3, Bias}` with `retract` (`x ⊞ d`, right
-//!   perturbation; pose tangent `[rotation, translation]`, translation in world) and `local`
+//!   perturbation; pose tangent `[rotation, translation]`, `(R, t) ⊞ (dθ, dt) = (R Exp(dθ),
+//!   t + R dt)` as in `docs/CONVENTIONS.md`) and `local`
 //!   (`x ⊟ x0`).
 //! - [`Factor`] trait: `keys()`, `kinds()`, `dim()`, `linearize(&[&Value]) -> Linearization`
 //!   (whitened residual + one Jacobian block per key). Factors in [`factors`]:

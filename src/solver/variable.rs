@@ -2,12 +2,13 @@
 //!
 //! | kind | tangent (order) | retraction `x ⊞ d` | local `x ⊟ x0` |
 //! |---|---|---|---|
-//! | `Pose` (SO(3) x R^3) | `[dtheta, dt]` (6) | `R Exp(dtheta)`, `t + dt` | `[Log(R0^T R), t - t0]` |
+//! | `Pose` | `[dtheta, dt]` (6) | `R Exp(dtheta)`, `t + R dt` | `[Log(R0^T R), R0^T (t - t0)]` |
 //! | `Vec3` | 3 | `v + d` | `v - v0` |
 //! | `Bias` | `[dbg, dba]` (6) | additive | additive |
 //!
-//! The translation is perturbed in the world frame (SO(3) x R^3, not SE(3)); the optimum is
-//! the same, and the Jacobians of world-frame residuals stay simple.
+//! Both parts of a pose are perturbed in the body frame, as `docs/CONVENTIONS.md` prescribes:
+//! `(R, t) ⊞ (dθ, dt) = (R Exp(dθ), t + R dt)` (the rotation and translation perturbations are
+//! decoupled, i.e. SO(3) x R^3 with a body-frame translation step, not the SE(3) exponential).
 
 use crate::geom::Pose;
 use crate::geom::lie::{exp_so3, log_so3, right_jacobian_inv_so3};
@@ -78,7 +79,7 @@ impl Value {
         let v3 = |o: usize| Vector3::new(at(o), at(o + 1), at(o + 2));
         match self {
             Value::Pose(p) => Value::Pose(Pose::from_parts(
-                Translation3::from(p.translation.vector + v3(3)),
+                Translation3::from(p.translation.vector + p.rotation * v3(3)),
                 p.rotation * exp_so3(&v3(0)),
             )),
             Value::Vec3(v) => Value::Vec3(v + v3(0)),
@@ -95,7 +96,7 @@ impl Value {
         match (self, x0) {
             (Value::Pose(p), Value::Pose(p0)) => {
                 let r = log_so3(&(p0.rotation.inverse() * p.rotation));
-                let t = p.translation.vector - p0.translation.vector;
+                let t = p0.rotation.inverse() * (p.translation.vector - p0.translation.vector);
                 DVector::from_iterator(6, r.iter().chain(t.iter()).copied())
             }
             (Value::Vec3(v), Value::Vec3(v0)) => DVector::from_column_slice((v - v0).as_slice()),
@@ -107,13 +108,18 @@ impl Value {
         }
     }
 
-    /// `d (self ⊞ e) ⊟ x0 / d e` at `e = 0` (identity except `Jr^-1` on a pose's rotation).
+    /// `d (self ⊞ e) ⊟ x0 / d e` at `e = 0` (identity except for poses:
+    /// `diag(Jr^-1(Log(R0^T R)), R0^T R)`).
     pub fn local_jacobian(&self, x0: &Value) -> DMatrix<f64> {
         let mut j = DMatrix::identity(self.dim(), self.dim());
         if let (Value::Pose(p), Value::Pose(p0)) = (self, x0) {
             let r = log_so3(&(p0.rotation.inverse() * p.rotation));
             j.view_mut((0, 0), (3, 3))
                 .copy_from(&right_jacobian_inv_so3(&r));
+            let rel = (p0.rotation.inverse() * p.rotation)
+                .to_rotation_matrix()
+                .into_inner();
+            j.view_mut((3, 3), (3, 3)).copy_from(&rel);
         }
         j
     }

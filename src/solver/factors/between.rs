@@ -2,7 +2,7 @@
 //!
 //! With `T_a`, `T_b` the world-from-body poses and `M = a_from_b` measured:
 //! `r_R = Log(R_M^T R_a^T R_b)`, `r_t = R_M^T (R_a^T (t_b - t_a) - t_M)`, i.e. the error of
-//! `M^-1 T_a^-1 T_b` in the SO(3) x R^3 chart, whitened by `sqrt_info` (6x6, `[rot, trans]`).
+//! `M^-1 T_a^-1 T_b` in the `[Log, translation]` chart, whitened by `sqrt_info` (6x6, `[rot, trans]`).
 
 use super::dyn_mat;
 use crate::geom::Pose;
@@ -59,12 +59,11 @@ impl Factor for BetweenFactor {
             .copy_from(&(-jri * rb.transpose() * ra));
         ja.fixed_view_mut::<3, 3>(3, 0)
             .copy_from(&(rm_t * hat(&rel_t)));
-        ja.fixed_view_mut::<3, 3>(3, 3)
-            .copy_from(&(-rm_t * ra.transpose()));
+        ja.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-rm_t));
         let mut jb = SMatrix::<f64, 6, 6>::zeros();
         jb.fixed_view_mut::<3, 3>(0, 0).copy_from(&jri);
         jb.fixed_view_mut::<3, 3>(3, 3)
-            .copy_from(&(rm_t * ra.transpose()));
+            .copy_from(&(rm_t * ra.transpose() * rb));
         let r = DVector::from_iterator(6, r_rot.iter().chain(r_t.iter()).copied());
         Some(Linearization {
             residual: &self.sqrt_info * r,

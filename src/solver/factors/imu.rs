@@ -15,7 +15,7 @@ use crate::geom::lie::{exp_so3, hat, log_so3, right_jacobian_inv_so3, right_jaco
 use crate::imu::Preintegration;
 use crate::solver::factor::{Factor, Linearization};
 use crate::solver::variable::{Value, VarId, VarKind};
-use nalgebra::{DMatrix, DVector, SMatrix, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, Vector3};
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct ImuFactor {
@@ -83,61 +83,16 @@ impl Factor for ImuFactor {
         9
     }
     fn linearize(&self, values: &[&Value]) -> Option<Linearization> {
-        let ti = values.first()?.as_pose()?;
-        let vi = values.get(1)?.as_vec3()?;
-        let bi = values.get(2)?.as_bias()?;
-        let tj = values.get(3)?.as_pose()?;
-        let vj = values.get(4)?.as_vec3()?;
-        let dt = self.preint.dt_s();
-        let g = &self.gravity;
-        let d = self.preint.correct(bi);
-        let jac = self.preint.jacobians();
-        let dbg = bi.gyro - self.preint.bias_lin().gyro;
-        let ri_t = ti.rotation.inverse().to_rotation_matrix().into_inner();
-        let rj = tj.rotation.to_rotation_matrix().into_inner();
-        let (pi, pj) = (ti.translation.vector, tj.translation.vector);
-        let e_p = ri_t * (pj - pi - vi * dt - 0.5 * dt * dt * g);
-        let e_v = ri_t * (vj - vi - g * dt);
-        let r_r = log_so3(&(d.rotation.inverse() * ti.rotation.inverse() * tj.rotation));
-        let jri = right_jacobian_inv_so3(&r_r);
-        let mut r = SMatrix::<f64, 9, 1>::zeros();
-        r.fixed_rows_mut::<3>(0).copy_from(&r_r);
-        r.fixed_rows_mut::<3>(3).copy_from(&(e_p - d.position));
-        r.fixed_rows_mut::<3>(6).copy_from(&(e_v - d.velocity));
-
-        let mut j_pose_i = SMatrix::<f64, 9, 6>::zeros();
-        j_pose_i
-            .fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&(-jri * rj.transpose() * ri_t.transpose()));
-        j_pose_i.fixed_view_mut::<3, 3>(3, 0).copy_from(&hat(&e_p));
-        j_pose_i.fixed_view_mut::<3, 3>(6, 0).copy_from(&hat(&e_v));
-        j_pose_i.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-ri_t));
-        let mut j_vel_i = SMatrix::<f64, 9, 3>::zeros();
-        j_vel_i
-            .fixed_view_mut::<3, 3>(3, 0)
-            .copy_from(&(-ri_t * dt));
-        j_vel_i.fixed_view_mut::<3, 3>(6, 0).copy_from(&(-ri_t));
-        let mut j_bias = SMatrix::<f64, 9, 6>::zeros();
-        let exp_r_t = exp_so3(&r_r).inverse().to_rotation_matrix().into_inner();
-        let j_rot_bg = -jri * exp_r_t * right_jacobian_so3(&(jac.r_bg * dbg)) * jac.r_bg;
-        j_bias.fixed_view_mut::<3, 3>(0, 0).copy_from(&j_rot_bg);
-        j_bias.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-jac.p_bg));
-        j_bias.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-jac.p_ba));
-        j_bias.fixed_view_mut::<3, 3>(6, 0).copy_from(&(-jac.v_bg));
-        j_bias.fixed_view_mut::<3, 3>(6, 3).copy_from(&(-jac.v_ba));
-        let mut j_pose_j = SMatrix::<f64, 9, 6>::zeros();
-        j_pose_j.fixed_view_mut::<3, 3>(0, 0).copy_from(&jri);
-        j_pose_j.fixed_view_mut::<3, 3>(3, 3).copy_from(&ri_t);
-        let mut j_vel_j = SMatrix::<f64, 9, 3>::zeros();
-        j_vel_j.fixed_view_mut::<3, 3>(6, 0).copy_from(&ri_t);
-
+        let st = self.errors(values)?;
         let s = &self.sqrt_info;
+        let (j_pose_i, j_vel_i) = self.jacobians_i(&st);
+        let (j_pose_j, j_vel_j) = jacobians_j(&st);
         Some(Linearization {
-            residual: s * DVector::from_column_slice(r.as_slice()),
+            residual: s * DVector::from_column_slice(st.residual.as_slice()),
             jacobians: vec![
                 s * dyn_mat(&j_pose_i),
                 s * dyn_mat(&j_vel_i),
-                s * dyn_mat(&j_bias),
+                s * dyn_mat(&self.jacobian_bias(&st)),
                 s * dyn_mat(&j_pose_j),
                 s * dyn_mat(&j_vel_j),
             ],
@@ -146,4 +101,96 @@ impl Factor for ImuFactor {
     fn name(&self) -> &'static str {
         "imu"
     }
+}
+
+/// The unwhitened residual and the intermediate terms its Jacobians need.
+struct ImuErrors {
+    residual: SMatrix<f64, 9, 1>,
+    /// `R_i^T (p_j - p_i - v_i dt - g dt^2/2)` and `R_i^T (v_j - v_i - g dt)`.
+    e_p: Vector3<f64>,
+    e_v: Vector3<f64>,
+    r_rot: Vector3<f64>,
+    jr_inv: Matrix3<f64>,
+    ri_t: Matrix3<f64>,
+    rj: Matrix3<f64>,
+    dbg: Vector3<f64>,
+}
+
+impl ImuFactor {
+    fn errors(&self, values: &[&Value]) -> Option<ImuErrors> {
+        let ti = values.first()?.as_pose()?;
+        let vi = values.get(1)?.as_vec3()?;
+        let bi = values.get(2)?.as_bias()?;
+        let tj = values.get(3)?.as_pose()?;
+        let vj = values.get(4)?.as_vec3()?;
+        let (dt, g) = (self.preint.dt_s(), &self.gravity);
+        let d = self.preint.correct(bi);
+        let ri_t = ti.rotation.inverse().to_rotation_matrix().into_inner();
+        let (pi, pj) = (ti.translation.vector, tj.translation.vector);
+        let e_p = ri_t * (pj - pi - vi * dt - 0.5 * dt * dt * g);
+        let e_v = ri_t * (vj - vi - g * dt);
+        let r_rot = log_so3(&(d.rotation.inverse() * ti.rotation.inverse() * tj.rotation));
+        let mut residual = SMatrix::<f64, 9, 1>::zeros();
+        residual.fixed_rows_mut::<3>(0).copy_from(&r_rot);
+        residual
+            .fixed_rows_mut::<3>(3)
+            .copy_from(&(e_p - d.position));
+        residual
+            .fixed_rows_mut::<3>(6)
+            .copy_from(&(e_v - d.velocity));
+        Some(ImuErrors {
+            residual,
+            e_p,
+            e_v,
+            r_rot,
+            jr_inv: right_jacobian_inv_so3(&r_rot),
+            ri_t,
+            rj: tj.rotation.to_rotation_matrix().into_inner(),
+            dbg: bi.gyro - self.preint.bias_lin().gyro,
+        })
+    }
+
+    /// W.r.t. `[dθ_i, dp_i]` and `v_i`.
+    fn jacobians_i(&self, st: &ImuErrors) -> (SMatrix<f64, 9, 6>, SMatrix<f64, 9, 3>) {
+        let dt = self.preint.dt_s();
+        let mut jp = SMatrix::<f64, 9, 6>::zeros();
+        let rot = -st.jr_inv * st.rj.transpose() * st.ri_t.transpose();
+        jp.fixed_view_mut::<3, 3>(0, 0).copy_from(&rot);
+        jp.fixed_view_mut::<3, 3>(3, 0).copy_from(&hat(&st.e_p));
+        jp.fixed_view_mut::<3, 3>(6, 0).copy_from(&hat(&st.e_v));
+        jp.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(-Matrix3::identity()));
+        let mut jv = SMatrix::<f64, 9, 3>::zeros();
+        jv.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-st.ri_t * dt));
+        jv.fixed_view_mut::<3, 3>(6, 0).copy_from(&(-st.ri_t));
+        (jp, jv)
+    }
+
+    /// W.r.t. `[dbg_i, dba_i]` through the first-order bias correction (Forster eq. 44).
+    fn jacobian_bias(&self, st: &ImuErrors) -> SMatrix<f64, 9, 6> {
+        let jac = self.preint.jacobians();
+        let exp_r_t = exp_so3(&st.r_rot)
+            .inverse()
+            .to_rotation_matrix()
+            .into_inner();
+        let j_rot_bg = -st.jr_inv * exp_r_t * right_jacobian_so3(&(jac.r_bg * st.dbg)) * jac.r_bg;
+        let mut j = SMatrix::<f64, 9, 6>::zeros();
+        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&j_rot_bg);
+        j.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-jac.p_bg));
+        j.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-jac.p_ba));
+        j.fixed_view_mut::<3, 3>(6, 0).copy_from(&(-jac.v_bg));
+        j.fixed_view_mut::<3, 3>(6, 3).copy_from(&(-jac.v_ba));
+        j
+    }
+}
+
+/// W.r.t. `[dθ_j, dp_j]` and `v_j`.
+fn jacobians_j(st: &ImuErrors) -> (SMatrix<f64, 9, 6>, SMatrix<f64, 9, 3>) {
+    let mut jp = SMatrix::<f64, 9, 6>::zeros();
+    jp.fixed_view_mut::<3, 3>(0, 0).copy_from(&st.jr_inv);
+    jp.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(st.ri_t * st.rj));
+    let mut jv = SMatrix::<f64, 9, 3>::zeros();
+    jv.fixed_view_mut::<3, 3>(6, 0).copy_from(&st.ri_t);
+    (jp, jv)
 }

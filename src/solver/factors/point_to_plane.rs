@@ -1,7 +1,8 @@
 //! Point-to-plane residual (the paper's eq. 12): a body-frame point `p_b` mapped by
 //! `world_from_body` against the world plane `n . x + d = 0` (unit `n`):
 //! `r = w (n . (R p_b + t) + d)`, `w` the square-root weight (1 / sigma, times any
-//! geometric weight the caller chooses). Jacobian: `[-w n^T R hat(p_b), w n^T]`.
+//! geometric weight the caller chooses). Jacobian w.r.t. `[dθ, dt]` (body-frame
+//! perturbation, `docs/CONVENTIONS.md`): `[-w n^T R hat(p_b), w n^T R]`.
 
 use crate::geom::lie::hat;
 use crate::solver::factor::{Factor, Linearization};
@@ -59,7 +60,7 @@ impl Factor for PointToPlaneFactor {
         let r = self.weight * (self.normal.dot(&pw.coords) + self.offset);
         let rot = t.rotation.to_rotation_matrix().into_inner();
         let j_rot = -(self.normal.transpose() * rot * hat(&self.point_body)) * self.weight;
-        let j_t = self.normal.transpose() * self.weight;
+        let j_t = self.normal.transpose() * rot * self.weight;
         let j = DMatrix::from_iterator(1, 6, j_rot.iter().chain(j_t.iter()).copied());
         Some(Linearization {
             residual: DVector::from_element(1, r),
