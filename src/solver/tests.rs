@@ -9,7 +9,8 @@ use crate::geom::Pose;
 use crate::geom::lie::{exp_so3, log_so3};
 use crate::imu::tests::TestRng;
 use crate::imu::{
-    Accel, Bias, Gyro, ImuMeasurement, ImuState, ImuTrack, Preintegration, gravity_world,
+    Accel, Bias, Gyro, ImuMeasurement, ImuState, ImuTrack, PreintParams, Preintegration,
+    gravity_world,
 };
 use crate::time::Stamp;
 use nalgebra::{DMatrix, DVector, Translation3, UnitQuaternion, Vector3};
@@ -462,6 +463,27 @@ fn marginalization_matches_the_full_problem() {
     let rel = (&cov_red - &cov_full).amax() / cov_full.amax();
     assert!(rel < 1e-6, "marginal covariance differs by {rel:e}");
 
+    // A second marginalization folds the first prior in.
+    let (mut twice, _) = imu_window(4, 21);
+    for (id, v) in full.values() {
+        twice.add_variable(*id, *v);
+    }
+    marginalize_out(&mut twice, &drop, &MarginalParams::default()).unwrap();
+    let later: Vec<VarId> = kept.iter().copied().filter(|id| id.0 >= 20).collect();
+    let m2 = marginalize_out(
+        &mut twice,
+        &[VarId(10), VarId(11), VarId(12)],
+        &MarginalParams::default(),
+    )
+    .unwrap();
+    assert_eq!(m2.rank, 15);
+    let rel2 = (covariance_of(&twice, &later) - covariance_of(&full, &later)).amax()
+        / covariance_of(&full, &later).amax();
+    assert!(
+        rel2 < 1e-6,
+        "second marginal covariance differs by {rel2:e}"
+    );
+
     // Move away from the optimum and re-solve: the reduced problem returns to it.
     for (k, id) in kept.iter().enumerate() {
         let d: Vec<f64> = (0..optimum[k].dim())
@@ -542,4 +564,238 @@ fn rotation_local_roundtrip() {
     assert!((back - DVector::from_row_slice(&d)).amax() < 1e-12);
     let q: UnitQuaternion<f64> = exp_so3(&Vector3::new(0.1, 0.0, 0.0));
     assert!((log_so3(&q).x - 0.1).abs() < 1e-15);
+}
+
+#[test]
+fn constant_variables_do_not_move() {
+    let (mut p, truth) = ring_problem(12, 0.0, false);
+    let start = *p.value(VarId(3)).unwrap();
+    p.set_constant(VarId(3), true);
+    let rep = p.solve(&LmParams::default()).unwrap();
+    assert!(rep.converged);
+    assert_eq!(*p.value(VarId(3)).unwrap(), start);
+    assert_eq!(p.layout().dim, 11 * 6);
+    // The fixed (wrong) pose makes the rest compromise: cost cannot reach zero.
+    assert!(rep.final_cost > 1.0 && max_error(&p, &truth) > 0.01);
+}
+
+/// One window slot of the sliding-window test.
+struct Slot {
+    t: Stamp,
+    state: ImuState,
+    planes: Vec<(Vector3<f64>, Vector3<f64>, f64)>,
+}
+
+/// A hand-held-like motion inside a room: positions and orientations as smooth functions.
+fn room_motion(t: f64) -> Pose {
+    let p = [
+        2.0 * (0.5 * t).sin(),
+        1.5 * (0.3 * t).sin() - 1.0,
+        1.0 + 0.2 * (0.9 * t).sin(),
+    ];
+    pose([0.1 * t.sin(), 0.15 * (0.7 * t).cos(), 0.6 * t], p)
+}
+
+/// Ideal body-frame gyro and specific force of `room_motion` by central differences.
+fn room_imu(t: f64, g: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let h = 1e-4;
+    let (a, b, c) = (room_motion(t - h), room_motion(t), room_motion(t + h));
+    let w = log_so3(&(a.rotation.inverse() * c.rotation)) / (2.0 * h);
+    let acc = (a.translation.vector - 2.0 * b.translation.vector + c.translation.vector) / (h * h);
+    (w, b.rotation.inverse() * (acc - g))
+}
+
+/// Biased, noisy 200 Hz measurements of `room_motion`.
+fn biased_run(dur_s: f64, bias: &Bias, seed: u64) -> Vec<ImuMeasurement> {
+    let g = gravity_world(9.81);
+    let mut rng = TestRng::new(seed);
+    let (sg, sa) = (
+        noise().gyro_noise_density * 200f64.sqrt(),
+        noise().accel_noise_density * 200f64.sqrt(),
+    );
+    (0..=(dur_s * 200.0) as usize)
+        .map(|k| {
+            let t = k as f64 / 200.0;
+            let (w, f) = room_imu(t, &g);
+            ImuMeasurement {
+                t: Stamp::from_secs_f64(t),
+                gyro: Gyro(w + bias.gyro + rng.vec3(sg)),
+                accel: Accel(f + bias.accel + rng.vec3(sa)),
+            }
+        })
+        .collect()
+}
+
+/// The true state of `room_motion` at `t`.
+fn room_state(t: Stamp) -> ImuState {
+    let s = t.as_secs_f64();
+    let h = 1e-5;
+    let v =
+        (room_motion(s + h).translation.vector - room_motion(s - h).translation.vector) / (2.0 * h);
+    ImuState {
+        world_from_body: room_motion(s),
+        v_world: v,
+        bias: Bias::zero(),
+    }
+}
+
+fn plane_obs(truth: &Pose, rng: &mut TestRng) -> Vec<(Vector3<f64>, Vector3<f64>, f64)> {
+    let planes = [
+        (Vector3::z(), 0.0),
+        (Vector3::x(), -6.0),
+        (Vector3::y(), 4.0),
+        (Vector3::new(1.0, 1.0, 0.0).normalize(), -8.0),
+    ];
+    let mut out = Vec::new();
+    for (n, d) in planes {
+        let u = n.cross(&Vector3::new(0.3, 0.5, 0.7)).normalize();
+        let v = n.cross(&u);
+        for k in 0..6 {
+            let w = -d * n + u * (k as f64 - 2.5) * 1.5 + v * ((k * 5 % 6) as f64 - 2.5);
+            let pb = truth.inverse() * nalgebra::Point3::from(w + n * rng.normal() * 0.02);
+            out.push((pb.coords, n, d));
+        }
+    }
+    out
+}
+
+/// Builds the window problem: state k has ids 10k..10k+2.
+fn window_problem(
+    slots: &[Slot],
+    preints: &[Preintegration],
+    prior: Option<&MarginalPriorFactor>,
+    base: u64,
+) -> Problem {
+    let id = |k: usize, s: u64| VarId((base + k as u64) * 10 + s);
+    let mut p = Problem::new();
+    for (k, sl) in slots.iter().enumerate() {
+        p.add_variable(id(k, 0), Value::Pose(sl.state.world_from_body));
+        p.add_variable(id(k, 1), Value::Vec3(sl.state.v_world));
+        p.add_variable(id(k, 2), Value::Bias(sl.state.bias));
+        for (pb, n, d) in &sl.planes {
+            let f = PointToPlaneFactor::new(id(k, 0), *pb, *n, *d, 1.0 / 0.02).unwrap();
+            p.add_factor(Box::new(f), Some(Loss::Huber { delta: 3.0 }))
+                .unwrap();
+        }
+    }
+    for (k, pre) in preints.iter().enumerate() {
+        let keys = ImuKeys {
+            pose_i: id(k, 0),
+            vel_i: id(k, 1),
+            bias_i: id(k, 2),
+            pose_j: id(k + 1, 0),
+            vel_j: id(k + 1, 1),
+        };
+        p.add_factor(
+            Box::new(ImuFactor::new(keys, pre.clone(), gravity_world(9.81)).unwrap()),
+            None,
+        )
+        .unwrap();
+        let rw = BiasRandomWalkFactor::new(id(k, 2), id(k + 1, 2), &noise(), pre.dt_s()).unwrap();
+        p.add_factor(Box::new(rw), None).unwrap();
+    }
+    match prior {
+        Some(pr) => {
+            p.add_factor(Box::new(pr.clone()), None).unwrap();
+        }
+        None => {
+            let s = &slots[0].state;
+            p.add_factor(
+                Box::new(PriorFactor::pose(id(0, 0), s.world_from_body, 1e-3, 1e-3).unwrap()),
+                None,
+            )
+            .unwrap();
+            p.add_factor(
+                Box::new(PriorFactor::vec3(id(0, 1), s.v_world, 0.1).unwrap()),
+                None,
+            )
+            .unwrap();
+            p.add_factor(
+                Box::new(PriorFactor::bias(id(0, 2), Bias::zero(), 0.05, 0.2).unwrap()),
+                None,
+            )
+            .unwrap();
+        }
+    }
+    p
+}
+
+fn read_back(p: &Problem, slots: &mut [Slot], base: u64) {
+    for (k, sl) in slots.iter_mut().enumerate() {
+        let id = |s: u64| VarId((base + k as u64) * 10 + s);
+        sl.state.world_from_body = *p.value(id(0)).and_then(|v| v.as_pose()).unwrap();
+        sl.state.v_world = *p.value(id(1)).and_then(|v| v.as_vec3()).unwrap();
+        sl.state.bias = *p.value(id(2)).and_then(|v| v.as_bias()).unwrap();
+    }
+}
+
+/// The estimator pattern the sliding window will use: add a state predicted by the IMU,
+/// rebuild and solve the window, re-integrate when the bias moved far, marginalize the oldest.
+#[test]
+fn sliding_window_with_marginalization_tracks_truth_and_biases() {
+    let true_bias = Bias {
+        gyro: Vector3::new(0.02, -0.015, 0.01),
+        accel: Vector3::new(0.1, -0.08, 0.05),
+    };
+    let meas = biased_run(8.2, &true_bias, 77);
+    let g = gravity_world(9.81);
+    let mut rng = TestRng::new(78);
+    let step = 200_000_000i64;
+    let first = room_state(Stamp(0));
+    let mut slots = vec![Slot {
+        t: Stamp(0),
+        state: first,
+        planes: plane_obs(&first.world_from_body, &mut rng),
+    }];
+    let mut preints: Vec<Preintegration> = Vec::new();
+    let mut prior: Option<MarginalPriorFactor> = None;
+    let (mut base, width) = (0u64, 5usize);
+    let mut worst_pos: f64 = 0.0;
+    for k in 1..=40 {
+        let t = Stamp(step * k);
+        let last = slots.last().unwrap();
+        let pre =
+            Preintegration::from_measurements(&meas, last.t, t, last.state.bias, noise()).unwrap();
+        let guess = pre.predict(&last.state, &g);
+        let truth = room_state(t);
+        slots.push(Slot {
+            t,
+            state: guess,
+            planes: plane_obs(&truth.world_from_body, &mut rng),
+        });
+        preints.push(pre);
+        let mut p = window_problem(&slots, &preints, prior.as_ref(), base);
+        assert!(p.solve(&LmParams::default()).unwrap().converged);
+        read_back(&p, &mut slots, base);
+        for (pre, sl) in preints.iter_mut().zip(&slots) {
+            if pre.needs_repropagation(&sl.state.bias, &PreintParams::default()) {
+                pre.repropagate(sl.state.bias);
+            }
+        }
+        let newest = slots.last().unwrap().state;
+        if k > 10 {
+            worst_pos = worst_pos.max((newest.position() - truth.position()).norm());
+        }
+        if slots.len() > width {
+            let p = window_problem(&slots, &preints, prior.as_ref(), base);
+            let drop = [VarId(base * 10), VarId(base * 10 + 1), VarId(base * 10 + 2)];
+            prior = marginalize(&p, &drop, &MarginalParams::default())
+                .unwrap()
+                .prior;
+            slots.remove(0);
+            preints.remove(0);
+            base += 1;
+        }
+    }
+    let est = slots.last().unwrap().state.bias;
+    let (eg, ea) = (
+        (est.gyro - true_bias.gyro).norm(),
+        (est.accel - true_bias.accel).norm(),
+    );
+    eprintln!(
+        "sliding window: worst position error {worst_pos:.4} m, gyro bias error {eg:.5} rad/s, accel bias error {ea:.4} m/s^2"
+    );
+    assert!(worst_pos < 0.02, "position error {worst_pos}");
+    assert!(eg < 2e-3, "gyro bias error {eg}");
+    assert!(ea < 0.05, "accel bias error {ea}");
 }
