@@ -28,10 +28,10 @@ pub struct ImuInitParams {
     pub search_s: f64,
     /// Minimum number of samples in a window.
     pub min_samples: usize,
-    /// A window is reported as still when the total gyro standard deviation is below this.
-    pub max_still_gyro_std_rad_s: f64,
-    /// ... and the total accelerometer standard deviation is below this.
-    pub max_still_accel_std_m_s2: f64,
+    /// A window is reported as still when both total standard deviations are below this many
+    /// times what the rig's noise densities predict at the measured sample rate
+    /// (`density * sqrt(rate) * sqrt(3)`), so no noise figure is repeated here.
+    pub still_noise_factor: f64,
     /// With a known gravity magnitude the accelerometer bias along gravity is observable at rest
     /// (`|mean accel| - g`); the horizontal part is not (it tilts the gravity estimate).
     pub estimate_accel_bias_along_gravity: bool,
@@ -43,8 +43,7 @@ impl Default for ImuInitParams {
             window_s: 1.0,
             search_s: 10.0,
             min_samples: 20,
-            max_still_gyro_std_rad_s: 0.02,
-            max_still_accel_std_m_s2: 0.1,
+            still_noise_factor: 3.0,
             estimate_accel_bias_along_gravity: true,
         }
     }
@@ -149,6 +148,7 @@ pub fn initialize(
         Vector3::zeros()
     };
     let (first, last) = window_times(span, &best);
+    let (gyro_limit, accel_limit) = still_limits(calib, first, last, best.count, params);
     Ok(ImuInit {
         world_from_body: gravity_aligned(&accel),
         bias: Bias { gyro, accel: along },
@@ -158,9 +158,29 @@ pub fn initialize(
         samples_used: best.count,
         gyro_std_rad_s: best.gyro_std,
         accel_std_m_s2: accel_std,
-        still: best.gyro_std <= params.max_still_gyro_std_rad_s
-            && accel_std <= params.max_still_accel_std_m_s2,
+        still: best.gyro_std <= gyro_limit && accel_std <= accel_limit,
     })
+}
+
+/// Stillness limits from the rig's noise densities and the window's measured rate.
+fn still_limits(
+    calib: &ImuCalib,
+    first: Stamp,
+    last: Stamp,
+    count: usize,
+    params: &ImuInitParams,
+) -> (f64, f64) {
+    let span_s = last.secs_since(first);
+    let rate_hz = if span_s > 0.0 && count > 1 {
+        (count - 1) as f64 / span_s
+    } else {
+        calib.rate_hz
+    };
+    let k = params.still_noise_factor * (3.0 * rate_hz.max(0.0)).sqrt();
+    (
+        k * calib.noise.gyro_noise_density,
+        k * calib.noise.accel_noise_density,
+    )
 }
 
 fn window_times(span: &[ImuSample], w: &WindowStats) -> (Stamp, Stamp) {

@@ -85,6 +85,14 @@ impl Problem {
     /// Adds a factor after checking that its keys exist and have the expected kinds.
     pub fn add_factor(&mut self, factor: Box<dyn Factor>, loss: Option<Loss>) -> Result<usize> {
         let kinds = factor.kinds();
+        let mut sorted = factor.keys().to_vec();
+        sorted.sort();
+        if sorted.windows(2).any(|w| w[0] == w[1]) {
+            return Err(Error::Input(format!(
+                "solver: factor {} uses a variable twice",
+                factor.name()
+            )));
+        }
         if kinds.len() != factor.keys().len() {
             return Err(Error::Input(format!(
                 "solver: factor {} has inconsistent keys",
