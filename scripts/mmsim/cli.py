@@ -28,10 +28,14 @@ def parser():
                    help="comma list of ros1, ros2, mcap, db3 (ROS 2 sqlite3), ros1mcap (ROS1-encoded MCAP)")
     p.add_argument("--livox-pointcloud2", action="store_true", help="also write /livox/points (PointCloud2)")
     p.add_argument("--static-s", type=float, default=None, help="override the static start duration")
+    p.add_argument("--end-still-s", type=float, default=1.0, help="still time at the end (at the start pose)")
     p.add_argument("--ros1-compression", default="none", choices=["none", "bz2", "lz4"])
     p.add_argument("--ros2-compress", action="store_true", help="zstd chunks in the ROS 2 bag's MCAP")
     p.add_argument("--threads", type=int, default=2, help="ray-casting threads")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--head-s", type=float, default=None,
+                   help="formats listed in --head-formats get only messages logged in the first S seconds")
+    p.add_argument("--head-formats", default="", help="comma list (see --head-s)")
     return p
 
 
@@ -45,9 +49,10 @@ def main(argv=None):
                  velodyne_clock_offset_s=a.velodyne_clock_offset_s,
                  livox_clock_offset_s=a.livox_clock_offset_s,
                  formats=tuple(f.strip() for f in a.formats.split(",") if f.strip()),
-                 livox_pointcloud2=a.livox_pointcloud2, static_s=a.static_s,
+                 livox_pointcloud2=a.livox_pointcloud2, static_s=a.static_s, end_still_s=a.end_still_s,
                  ros1_compression=a.ros1_compression, ros2_compress=a.ros2_compress,
-                 threads=a.threads, quiet=a.quiet)
+                 threads=a.threads, quiet=a.quiet, head_s=a.head_s,
+                 head_formats=tuple(f for f in a.head_formats.split(",") if f))
     run(cfg)
     return 0
 

@@ -204,7 +204,10 @@ class BagSet:
     """
 
     def __init__(self, outdir: Path, name: str, formats, ser: Serializer, topics,
-                 ros1_compression="none", ros2_compress=False):
+                 ros1_compression="none", ros2_compress=False, head_formats=(), head_until_ns=None):
+        self.head_formats = set(head_formats)
+        self.head_until_ns = head_until_ns
+        self.head_counts = {t: 0 for t in topics}
         self.outdir = Path(outdir)
         self.name = name
         self.formats = list(formats)
@@ -263,7 +266,12 @@ class BagSet:
 
     def write(self, topic, log_ns, payload, publish_ns=None):
         self.counts[topic] += 1
+        in_head = self.head_until_ns is None or log_ns < self.head_until_ns
+        if in_head:
+            self.head_counts[topic] += 1
         for f in self.formats:
+            if f in self.head_formats and not in_head:
+                continue
             c = self.conn[f][topic]
             if f == "ros1":
                 self.w[f].write(c, log_ns, payload["ros1"])

@@ -70,16 +70,17 @@ def _desk(sc, x, y, yaw, refl=R_WOOD, monitor=True, rng=None):
     for sx in (-0.77, 0.77):
         px, py = at(sx, 0)
         sc.box([px, py, 0.36], [0.03, 0.75, 0.72], yaw=yaw, refl=refl, label="desk")
-    px, py = at(0, 0.38)
+    # local frame: -y = wall side, +y = aisle side (chair)
+    px, py = at(0, -0.38)
     sc.box([px, py, 0.45], [1.5, 0.02, 0.5], yaw=yaw, refl=refl, label="desk")  # modesty panel
     if monitor:
-        px, py = at(0.1, 0.2)
+        px, py = at(0.1, -0.2)
         sc.box([px, py, 0.75 + 0.25], [0.6, 0.05, 0.36], yaw=yaw, refl=25.0, label="monitor")
     # chair in front of the desk
-    px, py = at(0.0 + (rng.uniform(-0.2, 0.2) if rng is not None else 0), -0.75)
+    px, py = at(0.0 + (rng.uniform(-0.2, 0.2) if rng is not None else 0), 0.7)
     cyaw = yaw + (rng.uniform(-0.4, 0.4) if rng is not None else 0)
     sc.box([px, py, 0.45], [0.5, 0.5, 0.08], yaw=cyaw, refl=30.0, label="chair")
-    qx, qy = px - math.sin(cyaw) * -0.25, py + math.cos(cyaw) * -0.25
+    qx, qy = px - math.sin(cyaw) * 0.25, py + math.cos(cyaw) * 0.25
     sc.box([qx, qy, 0.8], [0.45, 0.06, 0.55], yaw=cyaw, refl=30.0, label="chair")
     sc.cylinder(px, py, 0.05, 0.41, 0.03, refl=80.0, label="chair")
 
@@ -93,7 +94,7 @@ def build_tiny(rng):
     sc.box([W / 2, D / 2, H + 0.1], [W + 0.3, D + 0.3, 0.2], refl=R_CEIL, label="ceiling")
     sc.box([5.55, 0.35, 0.6], [0.8, 0.6, 1.2], refl=R_METAL, label="cabinet")
     sc.box([0.35, 2.0, 0.9], [0.4, 1.8, 1.8], refl=R_WOOD, label="shelf")
-    _desk(sc, 2.6, 3.5, 0.0, rng=rng)
+    _desk(sc, 2.6, 3.5, math.pi, rng=rng)
     sc.box([1.1, 0.8, 0.3], [0.6, 0.5, 0.6], yaw=0.5, refl=60.0, label="crate")
     sc.cylinder(4.2, 2.9, 0.0, H, 0.18, refl=70.0, label="pillar")
     sc.box([3.0, D - 0.02, 1.5], [1.6, 0.03, 1.0], refl=200.0, label="whiteboard")

@@ -44,10 +44,13 @@ class Config:
     formats: tuple = ("ros1", "ros2", "mcap")
     livox_pointcloud2: bool = False
     static_s: float | None = None
+    end_still_s: float = 1.0
     ros1_compression: str = "none"
     ros2_compress: bool = False
     threads: int = 2
     quiet: bool = False
+    head_s: float | None = None  # formats in head_formats only get messages logged before t0 + head_s
+    head_formats: tuple = ()
 
 
 def _ns(t):
@@ -74,7 +77,7 @@ def run(cfg: Config):
     scene = build(r_scene).finalize()
     t_static = cfg.static_s if cfg.static_s is not None else STATIC_S[cfg.scenario]
     designer, mount_h, sway = design(scene, t_static)
-    traj = build_trajectory(designer, scene, mount_h, sway, t_end_still=1.0, rng=r_traj)
+    traj = build_trajectory(designer, scene, mount_h, sway, t_end_still=cfg.end_still_s, rng=r_traj)
     T_full = traj.duration
     if cfg.duration_scale >= 1.0:
         T = T_full
@@ -85,7 +88,10 @@ def run(cfg: Config):
 
     vps = cfg.velodyne_points_scale if cfg.velodyne_points_scale is not None else cfg.points_scale
     lps = cfg.livox_points_scale if cfg.livox_points_scale is not None else cfg.points_scale
-    vlp = VelodyneModel(n_azimuth=max(24, int(round(1800 * vps))), azimuth0=float(r_phase.uniform(0, 2 * math.pi)))
+    n_az = max(24, int(round(1800 * vps)))
+    # a packet keeps its real duration (~1.33 ms = 24 of 1800 columns) when points are scaled
+    vlp = VelodyneModel(n_azimuth=n_az, columns_per_packet=max(1, int(round(24 * n_az / 1800))),
+                        azimuth0=float(r_phase.uniform(0, 2 * math.pi)))
     lvx = LivoxModel(points_per_second=240000.0 * lps)
     imu = ImuModel()
     rig = Rig(R_bv=rot_rpy(*(np.array(VELO_RPY_DEG) * DEG)), t_bv=np.array(VELO_T),
@@ -134,7 +140,8 @@ def run(cfg: Config):
     ser = Serializer()
     ser.check_custom_roundtrip()
     bags = BagSet(out, name, cfg.formats, ser, topics, ros1_compression=cfg.ros1_compression,
-                  ros2_compress=cfg.ros2_compress)
+                  ros2_compress=cfg.ros2_compress, head_formats=cfg.head_formats,
+                  head_until_ns=None if cfg.head_s is None else _ns(cfg.head_s))
 
     stats = dict(vlp_points=0, vlp_rays=0, livox_points=0, livox_valid=0, t_cast=0.0, t_ser=0.0)
     vlp_sweeps = []  # (stamp_true_s, t_last_point_s)
@@ -204,6 +211,7 @@ def run(cfg: Config):
             pts = np.zeros(len(offs), CP_ROS1)
             pts["offset_time"] = offs
             ps = dirs * np.where(ok, rm, 0.0)[:, None]
+            ps[~ok] = 0.0  # +0.0 (not -0.0) for points without a return
             pts["x"], pts["y"], pts["z"] = ps[:, 0], ps[:, 1], ps[:, 2]
             pts["reflectivity"] = np.where(ok, inten, 0).astype(np.uint8)
             pts["tag"] = 0
@@ -261,7 +269,7 @@ def run(cfg: Config):
         generator=f"mmsim {__version__}", scenario=cfg.scenario, name=name, seed=cfg.seed,
         config={k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
         epoch_ns_of_t0=BASE_NS,
-        duration_s=T, trajectory_duration_s=T_full, static_start_s=t_static, still_end_s=1.0,
+        duration_s=T, trajectory_duration_s=T_full, static_start_s=t_static, still_end_s=cfg.end_still_s,
         returns_to_start=bool(cfg.duration_scale >= 1.0),
         motion_legs=[list(l) for l in designer.legs],
         mount_height_m=mount_h, sway=sway,
@@ -288,6 +296,9 @@ def run(cfg: Config):
                                                rotation_xyzw=quat_from_rot(rig.R_bv[None])[0].tolist()),
                         body_from_livox=dict(translation=rig.t_bl.tolist(), rotation_xyzw=[0, 0, 0, 1])),
         counts={**bags.counts},
+        head=None if cfg.head_s is None else dict(
+            formats=list(cfg.head_formats), until_log_time_s=cfg.head_s, counts={**bags.head_counts},
+            note="these formats hold only the messages logged before t0 + head_s (a prefix of the same stream)"),
         points=dict(velodyne_total=stats["vlp_points"], velodyne_rays=stats["vlp_rays"],
                     velodyne_mean_per_sweep=stats["vlp_points"] / max(n_vlp, 1),
                     livox_total=stats["livox_points"], livox_returns=stats["livox_valid"]),
