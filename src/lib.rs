@@ -15,6 +15,7 @@
 //! - times are [`time::Stamp`] (i64 nanoseconds in the IMU clock) in every interface;
 //! - units are SI and carried in names where ambiguous (`max_range_m`, `time_offset_s`).
 
+pub mod bag;
 pub mod calib;
 pub mod decode;
 pub mod error;

@@ -22,6 +22,14 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// List a bag's topics (types, encodings, counts, rates, time span) and detected roles.
+    Topics {
+        /// MCAP file, ROS 1 .bag, ROS 2 bag folder or .db3 file.
+        bag: std::path::PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the default configuration.
     Config {
         #[command(subcommand)]
@@ -37,6 +45,10 @@ pub enum ConfigAction {
 
 pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Topics { bag, json } => {
+            crate::cmd_topics::run(&bag, json)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Config {
             action: ConfigAction::PrintDefault,
         } => {

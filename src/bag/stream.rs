@@ -1,0 +1,204 @@
+//! The one entry point the pipeline uses: open a bag, resolve its topics against a rig, and get
+//! decoded LiDAR scans and IMU samples in log-time order. A message that fails to decode is
+//! reported (`decode_failed`) and skipped; so are stamps going backwards on a topic
+//! (`time_backwards`, reported, the message is kept) and clouds without per-point time
+//! (`no_point_time`, reported once per topic).
+
+use super::roles::{ResolvedTopics, RoleOverrides, resolve};
+use super::{MessageSource, Messages, RawMessage};
+use crate::calib::{AccelUnit, Rig, SensorId};
+use crate::decode::{self, ImuSample, LidarScan, TimeSource};
+use crate::error::{Error, Result};
+use crate::report::Reporter;
+use crate::time::Stamp;
+use std::path::Path;
+
+/// A decoded sensor message.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SensorMsg {
+    Lidar(LidarScan),
+    Imu(ImuSample),
+}
+
+/// What a topic is decoded as.
+#[derive(Clone, Copy, Debug)]
+enum Target {
+    Lidar(SensorId),
+    Imu,
+}
+
+/// An opened bag with resolved sensor topics.
+pub struct SensorStream {
+    source: Box<dyn MessageSource>,
+    resolved: ResolvedTopics,
+    /// targets[topic index]
+    targets: Vec<Option<Target>>,
+}
+
+impl SensorStream {
+    /// Open `path` and resolve topics (rig file topics, or detection into a fallback rig; flags
+    /// override either). Warnings found while opening go to `reporter` (`bag`).
+    pub fn open(
+        path: &Path,
+        rig: Option<&Rig>,
+        overrides: &RoleOverrides,
+        reporter: &mut Reporter,
+    ) -> Result<SensorStream> {
+        let source = super::open(path)?;
+        for w in source.warnings() {
+            reporter.warn("bag", None, None, w.clone());
+        }
+        let resolved = resolve(source.as_ref(), rig, overrides)?;
+        if resolved.rig_is_fallback {
+            reporter.warn(
+                "fallback_rig",
+                None,
+                None,
+                "no rig file: using detected topics with identity extrinsics and zero time offsets",
+            );
+        }
+        let mut targets = vec![None; source.topics().len()];
+        for &(id, t, _) in &resolved.lidar_topics {
+            targets[t] = Some(Target::Lidar(id));
+        }
+        if let Some(t) = resolved.imu_topic {
+            targets[t] = Some(Target::Imu);
+        }
+        Ok(SensorStream {
+            source,
+            resolved,
+            targets,
+        })
+    }
+
+    pub fn rig(&self) -> &Rig {
+        &self.resolved.rig
+    }
+
+    pub fn resolved(&self) -> &ResolvedTopics {
+        &self.resolved
+    }
+
+    pub fn source(&self) -> &dyn MessageSource {
+        self.source.as_ref()
+    }
+
+    /// All sensor messages in log-time order.
+    pub fn iter<'a>(&'a self, reporter: &'a mut Reporter) -> SensorIter<'a> {
+        let topics: Vec<usize> = (0..self.targets.len())
+            .filter(|&i| self.targets[i].is_some())
+            .collect();
+        SensorIter {
+            stream: self,
+            messages: self.source.messages(&topics),
+            reporter,
+            last: vec![None; self.targets.len()],
+            warned_time: vec![false; self.targets.len()],
+        }
+    }
+
+    /// The accelerometer unit: the rig's, or detected from the median norm of the first
+    /// `samples` IMU messages when the rig says `auto`.
+    pub fn accel_unit(&self, samples: usize) -> Result<AccelUnit> {
+        let Some(imu) = &self.resolved.rig.imu else {
+            return Err(Error::Input("no IMU topic".into()));
+        };
+        if imu.accel_unit != AccelUnit::Auto {
+            return Ok(imu.accel_unit);
+        }
+        let topic = self.resolved.imu_topic.unwrap_or(0);
+        let info = &self.source.topics()[topic];
+        let mut got = Vec::new();
+        for m in self.source.messages(&[topic]).take(samples) {
+            let m = m?;
+            if let Ok(s) = decode::decode_imu(&m.data, &info.type_name, &info.encoding) {
+                got.push(s);
+            }
+        }
+        decode::detect_accel_unit(&got).map_err(|e| {
+            Error::Input(format!(
+                "{}: topic {}: {e}",
+                self.source.path().display(),
+                info.name
+            ))
+        })
+    }
+}
+
+/// Iterator of [`SensorMsg`]; see [`SensorStream::iter`].
+pub struct SensorIter<'a> {
+    stream: &'a SensorStream,
+    messages: Messages<'a>,
+    reporter: &'a mut Reporter,
+    last: Vec<Option<Stamp>>,
+    warned_time: Vec<bool>,
+}
+
+impl SensorIter<'_> {
+    fn decode(&mut self, m: &RawMessage) -> Option<SensorMsg> {
+        let info = &self.stream.source.topics()[m.topic];
+        let target = self.stream.targets.get(m.topic).copied().flatten()?;
+        let out = match target {
+            Target::Imu => decode::decode_imu(&m.data, &info.type_name, &info.encoding)
+                .map(|s| (SensorMsg::Imu(s), s.t, None)),
+            Target::Lidar(id) => decode::decode_lidar(&m.data, &info.type_name, &info.encoding, id)
+                .map(|d| {
+                    let t = d.scan.header_stamp;
+                    (SensorMsg::Lidar(d.scan), t, Some(d.time_source))
+                }),
+        };
+        match out {
+            Ok((msg, stamp, src)) => {
+                self.check(m.topic, &info.name, stamp, src);
+                Some(msg)
+            }
+            Err(e) => {
+                let err = e.into_error(self.stream.source.path(), &info.name, m.log_time);
+                self.reporter.warn(
+                    "decode_failed",
+                    Some(&info.name),
+                    Some(m.log_time),
+                    err.to_string(),
+                );
+                None
+            }
+        }
+    }
+
+    fn check(&mut self, topic: usize, name: &str, stamp: Stamp, src: Option<TimeSource>) {
+        if let Some(prev) = self.last[topic].filter(|&p| stamp < p) {
+            self.reporter.warn(
+                "time_backwards",
+                Some(name),
+                Some(stamp),
+                format!("header stamp {stamp} is earlier than the previous {prev}"),
+            );
+        }
+        self.last[topic] = Some(stamp);
+        if src == Some(TimeSource::HeaderStamp) && !self.warned_time[topic] {
+            self.warned_time[topic] = true;
+            self.reporter.warn(
+                "no_point_time",
+                Some(name),
+                Some(stamp),
+                "PointCloud2 has no per-point time field: all points get the header stamp (no deskew possible)",
+            );
+        }
+    }
+}
+
+impl Iterator for SensorIter<'_> {
+    type Item = Result<SensorMsg>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            let m = match self.messages.next()? {
+                Ok(m) => m,
+                Err(e) => return Some(Err(e)),
+            };
+            if let Some(out) = self.decode(&m) {
+                return Some(Ok(out));
+            }
+        }
+    }
+}

@@ -1,0 +1,74 @@
+//! `livox_ros_driver/CustomMsg` (ROS 1) and `livox_ros_driver2/msg/CustomMsg` (ROS 2).
+//!
+//! Layout (anchors.md 1.3): Header, `uint64 timebase` (ns, first point), `uint32 point_num`,
+//! `uint8 lidar_id`, `uint8[3] rsvd`, `CustomPoint[] points` with `uint32 offset_time` (ns after
+//! `timebase`), `float32 x, y, z`, `uint8 reflectivity, tag, line`. A point is 19 bytes packed in
+//! ROS 1 and 20 in CDR (the next point's `offset_time` re-aligns to 4). `point_num` must equal
+//! the sequence length; a disagreement means a broken writer and is an error.
+
+use super::pointcloud2::{DecodedScan, TimeSource};
+use super::wire::{DecodeError, DecodeResult, Flavour, WireReader};
+use super::{LidarPoint, LidarScan};
+use crate::calib::SensorId;
+use crate::time::Stamp;
+
+/// Decode a CustomMsg payload.
+pub fn decode(mut r: WireReader<'_>, sensor: SensorId) -> DecodeResult<DecodedScan> {
+    let (header_stamp, _frame) = r.header()?;
+    let timebase = r.u64("timebase")?;
+    let point_num = r.u32("point_num")?;
+    r.u8("lidar_id")?;
+    r.bytes(3, "rsvd")?;
+    let at = r.position();
+    // The last CDR point needs only 19 bytes (no trailing padding), so 19 is the safe minimum.
+    let n = r.seq_len(19, "points")?;
+    if n != point_num as usize {
+        return Err(DecodeError::at(
+            at,
+            format!("point_num {point_num} disagrees with the {n} points in the message"),
+        ));
+    }
+    let base = i64::try_from(timebase)
+        .map_err(|_| DecodeError::msg(format!("timebase {timebase} ns overflows")))?;
+    let mut points = Vec::with_capacity(n);
+    let mut skipped = 0;
+    for _ in 0..n {
+        let p = custom_point(&mut r, base)?;
+        if p.xyz.iter().all(|v| v.is_finite()) {
+            points.push(p);
+        } else {
+            skipped += 1;
+        }
+    }
+    Ok(DecodedScan {
+        scan: LidarScan {
+            sensor,
+            header_stamp,
+            points,
+        },
+        time_source: TimeSource::LivoxOffset,
+        skipped_non_finite: skipped,
+    })
+}
+
+fn custom_point(r: &mut WireReader<'_>, base: i64) -> DecodeResult<LidarPoint> {
+    let off = r.u32("points.offset_time")?;
+    let xyz = [r.f32("points.x")?, r.f32("points.y")?, r.f32("points.z")?];
+    let reflectivity = r.u8("points.reflectivity")?;
+    let _tag = r.u8("points.tag")?;
+    let line = r.u8("points.line")?;
+    Ok(LidarPoint {
+        xyz,
+        intensity: f32::from(reflectivity),
+        t: Stamp(base + i64::from(off)),
+        ring: u16::from(line),
+    })
+}
+
+/// Bytes per CustomPoint in this flavour (for benchmarks and documentation).
+pub fn point_stride(flavour: Flavour) -> usize {
+    match flavour {
+        Flavour::Cdr => 20,
+        Flavour::Ros1 => 19,
+    }
+}

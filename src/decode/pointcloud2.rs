@@ -1,0 +1,393 @@
+//! `sensor_msgs/PointCloud2` to a [`LidarScan`], by field *name* and offset (never assumed
+//! offsets): the Velodyne layouts with and without `time`, Livox's PointCloud2, Ouster and Hesai.
+//!
+//! Per-point time, in order of preference:
+//! - `t` (u32, Ouster): nanoseconds relative to the header stamp;
+//! - `time` (f32/f64, Velodyne `PointcloudXYZIRT`): seconds relative to the header stamp, often
+//!   negative because the driver stamps the *last* packet (anchors.md 1.2);
+//! - `timestamp` (f64, Livox PointCloud2, Hesai, Robosense): absolute; values >= 1e12 are taken as
+//!   nanoseconds, smaller ones as seconds (epoch seconds are ~1.7e9, epoch nanoseconds ~1.7e18);
+//! - none of these: every point gets the header stamp, and [`TimeSource::HeaderStamp`] tells the
+//!   caller to warn (deskewing is then impossible).
+
+use super::wire::{DecodeError, DecodeResult, WireReader};
+use super::{LidarPoint, LidarScan};
+use crate::calib::SensorId;
+use crate::time::Stamp;
+
+/// How per-point times were obtained.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TimeSource {
+    /// `time` field, seconds relative to the header stamp.
+    RelativeSeconds,
+    /// `t` field, nanoseconds relative to the header stamp.
+    RelativeNanos,
+    /// `timestamp` field holding absolute seconds.
+    AbsoluteSeconds,
+    /// `timestamp` field holding absolute nanoseconds.
+    AbsoluteNanos,
+    /// Livox CustomMsg `timebase + offset_time`.
+    LivoxOffset,
+    /// No time field: all points carry the header stamp.
+    HeaderStamp,
+}
+
+/// PointField datatypes (sensor_msgs/PointField constants).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Datatype {
+    I8 = 1,
+    U8 = 2,
+    I16 = 3,
+    U16 = 4,
+    I32 = 5,
+    U32 = 6,
+    F32 = 7,
+    F64 = 8,
+}
+
+impl Datatype {
+    fn from_code(code: u8) -> Option<Self> {
+        Some(match code {
+            1 => Datatype::I8,
+            2 => Datatype::U8,
+            3 => Datatype::I16,
+            4 => Datatype::U16,
+            5 => Datatype::I32,
+            6 => Datatype::U32,
+            7 => Datatype::F32,
+            8 => Datatype::F64,
+            _ => return None,
+        })
+    }
+
+    pub fn size(self) -> usize {
+        match self {
+            Datatype::I8 | Datatype::U8 => 1,
+            Datatype::I16 | Datatype::U16 => 2,
+            Datatype::I32 | Datatype::U32 | Datatype::F32 => 4,
+            Datatype::F64 => 8,
+        }
+    }
+}
+
+/// One entry of the `fields` table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointField {
+    pub name: String,
+    pub offset: u32,
+    pub datatype: u8,
+    pub count: u32,
+}
+
+/// The PointCloud2 message with its data borrowed from the payload.
+#[derive(Clone, Debug)]
+pub struct PointCloud2<'a> {
+    pub header_stamp: Stamp,
+    pub frame_id: String,
+    pub height: u32,
+    pub width: u32,
+    pub fields: Vec<PointField>,
+    pub is_bigendian: bool,
+    pub point_step: u32,
+    pub row_step: u32,
+    pub data: &'a [u8],
+    pub is_dense: bool,
+    /// Payload offset of `data`, for error messages.
+    pub data_offset: usize,
+}
+
+/// Parse the message structure (no point extraction).
+pub fn parse(mut r: WireReader<'_>) -> DecodeResult<PointCloud2<'_>> {
+    let (header_stamp, frame_id) = r.header()?;
+    let height = r.u32("height")?;
+    let width = r.u32("width")?;
+    // A field is at least a 4-byte string length + offset + datatype + count.
+    let n = r.seq_len(13, "fields")?;
+    let mut fields = Vec::with_capacity(n);
+    for _ in 0..n {
+        fields.push(PointField {
+            name: r.string("fields.name")?,
+            offset: r.u32("fields.offset")?,
+            datatype: r.u8("fields.datatype")?,
+            count: r.u32("fields.count")?,
+        });
+    }
+    let is_bigendian = r.bool("is_bigendian")?;
+    let point_step = r.u32("point_step")?;
+    let row_step = r.u32("row_step")?;
+    let len = r.seq_len(1, "data")?;
+    let data_offset = r.position();
+    let data = r.bytes(len, "data")?;
+    let is_dense = r.bool("is_dense")?;
+    Ok(PointCloud2 {
+        header_stamp,
+        frame_id,
+        height,
+        width,
+        fields,
+        is_bigendian,
+        point_step,
+        row_step,
+        data,
+        is_dense,
+        data_offset,
+    })
+}
+
+/// Reads one numeric field of a point record as f64.
+#[derive(Clone, Copy, Debug)]
+struct FieldReader {
+    offset: usize,
+    datatype: Datatype,
+    big_endian: bool,
+}
+
+impl FieldReader {
+    #[inline]
+    fn read<const N: usize>(&self, p: &[u8]) -> [u8; N] {
+        let mut a = [0u8; N];
+        if let Some(s) = p.get(self.offset..self.offset + N) {
+            a.copy_from_slice(s);
+        }
+        if self.big_endian {
+            a.reverse();
+        }
+        a
+    }
+
+    /// The value as f64 (range-checked against `point_step` when the table was read).
+    #[inline]
+    fn get(&self, p: &[u8]) -> f64 {
+        match self.datatype {
+            Datatype::I8 => f64::from(i8::from_le_bytes(self.read(p))),
+            Datatype::U8 => f64::from(u8::from_le_bytes(self.read(p))),
+            Datatype::I16 => f64::from(i16::from_le_bytes(self.read(p))),
+            Datatype::U16 => f64::from(u16::from_le_bytes(self.read(p))),
+            Datatype::I32 => f64::from(i32::from_le_bytes(self.read(p))),
+            Datatype::U32 => f64::from(u32::from_le_bytes(self.read(p))),
+            Datatype::F32 => f64::from(f32::from_le_bytes(self.read(p))),
+            Datatype::F64 => f64::from_le_bytes(self.read(p)),
+        }
+    }
+
+    /// Fast path for the common little-endian f32 coordinates.
+    #[inline]
+    fn get_f32(&self, p: &[u8]) -> f32 {
+        if self.datatype == Datatype::F32 && !self.big_endian {
+            f32::from_le_bytes(self.read(p))
+        } else {
+            self.get(p) as f32
+        }
+    }
+}
+
+/// The fields this decoder uses, resolved against the message's table.
+#[derive(Clone, Debug)]
+pub struct Layout {
+    x: FieldReader,
+    y: FieldReader,
+    z: FieldReader,
+    intensity: Option<FieldReader>,
+    ring: Option<FieldReader>,
+    time: Option<(FieldReader, TimeField)>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum TimeField {
+    /// `time`: relative seconds.
+    Time,
+    /// `t`: relative nanoseconds.
+    T,
+    /// `timestamp`: absolute, unit by magnitude.
+    Timestamp,
+}
+
+fn field_reader(cloud: &PointCloud2<'_>, names: &[&str]) -> DecodeResult<Option<FieldReader>> {
+    let Some(f) = names
+        .iter()
+        .find_map(|n| cloud.fields.iter().find(|f| f.name == *n))
+    else {
+        return Ok(None);
+    };
+    let datatype = Datatype::from_code(f.datatype).ok_or_else(|| {
+        DecodeError::msg(format!(
+            "field {:?} has unknown datatype {}",
+            f.name, f.datatype
+        ))
+    })?;
+    let end = f.offset as usize + datatype.size();
+    if end > cloud.point_step as usize {
+        return Err(DecodeError::msg(format!(
+            "field {:?} (offset {}, {} bytes) lies outside point_step {}",
+            f.name,
+            f.offset,
+            datatype.size(),
+            cloud.point_step
+        )));
+    }
+    Ok(Some(FieldReader {
+        offset: f.offset as usize,
+        datatype,
+        big_endian: cloud.is_bigendian,
+    }))
+}
+
+impl Layout {
+    /// Resolve x/y/z (required), intensity/reflectivity, ring/line, and a time field.
+    pub fn resolve(cloud: &PointCloud2<'_>) -> DecodeResult<Layout> {
+        let req = |n: &str| -> DecodeResult<FieldReader> {
+            field_reader(cloud, &[n])?
+                .ok_or_else(|| DecodeError::msg(format!("PointCloud2 has no {n:?} field")))
+        };
+        let time = [
+            ("t", TimeField::T),
+            ("time", TimeField::Time),
+            ("timestamp", TimeField::Timestamp),
+        ]
+        .iter()
+        .find_map(|(n, k)| match field_reader(cloud, &[n]) {
+            Ok(Some(f)) => Some(Ok((f, *k))),
+            Ok(None) => None,
+            Err(e) => Some(Err(e)),
+        })
+        .transpose()?;
+        Ok(Layout {
+            x: req("x")?,
+            y: req("y")?,
+            z: req("z")?,
+            intensity: field_reader(cloud, &["intensity", "reflectivity"])?,
+            ring: field_reader(cloud, &["ring", "line", "channel", "laser_id"])?,
+            time,
+        })
+    }
+
+    /// Which time source a point of this layout gets (for `timestamp`, looks at a value).
+    fn time_source(&self, sample: Option<&[u8]>) -> TimeSource {
+        match self.time {
+            None => TimeSource::HeaderStamp,
+            Some((_, TimeField::T)) => TimeSource::RelativeNanos,
+            Some((_, TimeField::Time)) => TimeSource::RelativeSeconds,
+            Some((f, TimeField::Timestamp)) => match sample.map(|p| f.get(p)) {
+                Some(v) if v.abs() >= 1e12 => TimeSource::AbsoluteNanos,
+                _ => TimeSource::AbsoluteSeconds,
+            },
+        }
+    }
+}
+
+/// Result of decoding one LiDAR message.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DecodedScan {
+    pub scan: LidarScan,
+    pub time_source: TimeSource,
+    /// Points dropped because a coordinate was NaN or infinite.
+    pub skipped_non_finite: usize,
+}
+
+/// Check the geometry fields against the data length.
+fn check_geometry(c: &PointCloud2<'_>) -> DecodeResult<()> {
+    let step = c.point_step as u64;
+    if step == 0 && c.width > 0 && c.height > 0 {
+        return Err(DecodeError::msg("point_step is 0"));
+    }
+    if u64::from(c.width) * step > u64::from(c.row_step) {
+        return Err(DecodeError::msg(format!(
+            "row_step {} is smaller than width {} * point_step {}",
+            c.row_step, c.width, c.point_step
+        )));
+    }
+    let need = u64::from(c.row_step) * u64::from(c.height);
+    if (c.data.len() as u64) < need {
+        return Err(DecodeError::at(
+            c.data_offset,
+            format!(
+                "data has {} bytes, shorter than row_step {} * height {} = {need}",
+                c.data.len(),
+                c.row_step,
+                c.height
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Decode a PointCloud2 payload already wrapped in a reader.
+pub fn decode(r: WireReader<'_>, sensor: SensorId) -> DecodeResult<DecodedScan> {
+    let cloud = parse(r)?;
+    check_geometry(&cloud)?;
+    let layout = Layout::resolve(&cloud)?;
+    let step = cloud.point_step as usize;
+    let row_bytes = step * cloud.width as usize;
+    let rows = cloud
+        .data
+        .chunks(cloud.row_step.max(1) as usize)
+        .take(cloud.height as usize)
+        .map(|row| row.get(..row_bytes).unwrap_or(&[]));
+    let first = cloud.data.get(..step);
+    let time_source = layout.time_source(first);
+    let n = cloud.width as usize * cloud.height as usize;
+    let mut points = Vec::with_capacity(n);
+    let mut skipped = 0;
+    let stamp = cloud.header_stamp;
+    for row in rows {
+        for p in row.chunks_exact(step.max(1)) {
+            match point(&layout, p, stamp, time_source) {
+                Some(pt) => points.push(pt),
+                None => skipped += 1,
+            }
+        }
+    }
+    Ok(DecodedScan {
+        scan: LidarScan {
+            sensor,
+            header_stamp: stamp,
+            points,
+        },
+        time_source,
+        skipped_non_finite: skipped,
+    })
+}
+
+/// One point, or `None` when a coordinate is not finite (non-dense clouds pad with NaN).
+#[inline]
+fn point(l: &Layout, p: &[u8], stamp: Stamp, src: TimeSource) -> Option<LidarPoint> {
+    let xyz = [l.x.get_f32(p), l.y.get_f32(p), l.z.get_f32(p)];
+    if !xyz.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let t = match (l.time, src) {
+        (Some((f, _)), TimeSource::RelativeNanos) => Stamp(stamp.0 + f.get(p) as i64),
+        (Some((f, _)), TimeSource::RelativeSeconds) => stamp.offset_secs(f.get(p)),
+        (Some((f, _)), TimeSource::AbsoluteNanos) => Stamp(f.get(p).round() as i64),
+        (Some((f, _)), TimeSource::AbsoluteSeconds) => abs_secs_to_stamp(f.get(p)),
+        _ => stamp,
+    };
+    Some(LidarPoint {
+        xyz,
+        intensity: l.intensity.map_or(0.0, |f| f.get_f32(p)),
+        t,
+        ring: l.ring.map_or(0, |f| f.get(p).clamp(0.0, 65535.0) as u16),
+    })
+}
+
+/// Field names of a PointCloud2 payload (role detection peeks at these).
+pub fn field_names(r: WireReader<'_>) -> DecodeResult<Vec<String>> {
+    Ok(parse(r)?.fields.into_iter().map(|f| f.name).collect())
+}
+
+/// Absolute seconds (f64) to nanoseconds, splitting off the whole seconds first so the
+/// fraction keeps all the precision the f64 has (a plain `secs * 1e9` loses ~100 ns at epoch
+/// scale).
+pub fn abs_secs_to_stamp(secs: f64) -> Stamp {
+    if !secs.is_finite() {
+        return Stamp(0);
+    }
+    let whole = secs.floor();
+    let frac_ns = ((secs - whole) * 1e9).round() as i64;
+    Stamp(
+        (whole as i64)
+            .saturating_mul(1_000_000_000)
+            .saturating_add(frac_ns),
+    )
+}
