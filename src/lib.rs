@@ -18,7 +18,9 @@
 pub mod calib;
 pub mod decode;
 pub mod error;
+pub mod eval;
 pub mod geom;
+pub mod output;
 pub mod report;
 pub mod time;
 
