@@ -22,6 +22,9 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Evaluate estimated trajectories against a ground truth (APE, RPE, end-to-end; agrees
+    /// with evo). Exit codes: 0 ok, 1 error, 3 a --max-* bound was crossed.
+    Eval(crate::cmd_eval::EvalArgs),
     /// Print the default configuration.
     Config {
         #[command(subcommand)]
@@ -37,6 +40,7 @@ pub enum ConfigAction {
 
 pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Eval(args) => crate::cmd_eval::run(&args),
         Command::Config {
             action: ConfigAction::PrintDefault,
         } => {

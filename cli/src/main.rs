@@ -1,6 +1,7 @@
 //! `mmslam`: the command-line tool. Parsing and dispatch only; the work is in the library.
 
 mod args;
+mod cmd_eval;
 
 use clap::Parser;
 use std::io::IsTerminal;

@@ -34,15 +34,36 @@ fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// Square x–y bounds so the top view is not distorted.
-fn square_xy(results: &[EvalResult]) -> ((f64, f64), (f64, f64)) {
+/// The two axes of the "top view": the ground-truth axis with the smallest extent is dropped
+/// (z for most robots, y for KITTI's camera frame, which points down).
+fn view_axes(results: &[EvalResult]) -> (usize, usize) {
+    let extent = |k: usize| {
+        let (lo, hi) = padded_range(
+            results
+                .iter()
+                .flat_map(|r| r.series.gt_xyz.iter().map(move |p| p[k])),
+        );
+        hi - lo
+    };
+    let e = [extent(0), extent(1), extent(2)];
+    if e[2] <= e[0] && e[2] <= e[1] {
+        (0, 1)
+    } else if e[1] <= e[0] {
+        (0, 2)
+    } else {
+        (1, 2)
+    }
+}
+
+/// Square bounds on the view axes so the top view is not distorted.
+fn square_xy(results: &[EvalResult], (a, b): (usize, usize)) -> ((f64, f64), (f64, f64)) {
     let all = || {
         results
             .iter()
             .flat_map(|r| r.series.gt_xyz.iter().chain(&r.series.est_xyz))
     };
-    let (x0, x1) = padded_range(all().map(|p| p[0]));
-    let (y0, y1) = padded_range(all().map(|p| p[1]));
+    let (x0, x1) = padded_range(all().map(|p| p[a]));
+    let (y0, y1) = padded_range(all().map(|p| p[b]));
     let half = (x1 - x0).max(y1 - y0) / 2.0;
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
     ((cx - half, cx + half), (cy - half, cy + half))
@@ -51,7 +72,9 @@ fn square_xy(results: &[EvalResult]) -> ((f64, f64), (f64, f64)) {
 type Area<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
 
 fn draw_top_view(area: &Area<'_>, results: &[EvalResult]) -> Result<()> {
-    let ((x0, x1), (y0, y1)) = square_xy(results);
+    let (a, b) = view_axes(results);
+    let names = ["x [m]", "y [m]", "z [m]"];
+    let ((x0, x1), (y0, y1)) = square_xy(results, (a, b));
     let mut chart = ChartBuilder::on(area)
         .caption("top view (aligned)", ("sans-serif", 20))
         .margin(10)
@@ -61,12 +84,12 @@ fn draw_top_view(area: &Area<'_>, results: &[EvalResult]) -> Result<()> {
         .map_err(plot_error)?;
     chart
         .configure_mesh()
-        .x_desc("x [m]")
-        .y_desc("y [m]")
+        .x_desc(names[a])
+        .y_desc(names[b])
         .draw()
         .map_err(plot_error)?;
     if let Some(first) = results.first() {
-        let gt = first.series.gt_xyz.iter().map(|p| (p[0], p[1]));
+        let gt = first.series.gt_xyz.iter().map(|p| (p[a], p[b]));
         chart
             .draw_series(LineSeries::new(gt, BLACK.stroke_width(2)))
             .map_err(plot_error)?
@@ -75,7 +98,7 @@ fn draw_top_view(area: &Area<'_>, results: &[EvalResult]) -> Result<()> {
     }
     for (i, r) in results.iter().enumerate() {
         let color = PALETTE[i % PALETTE.len()];
-        let est = r.series.est_xyz.iter().map(|p| (p[0], p[1]));
+        let est = r.series.est_xyz.iter().map(move |p| (p[a], p[b]));
         chart
             .draw_series(LineSeries::new(est, color.stroke_width(1)))
             .map_err(plot_error)?
@@ -84,6 +107,7 @@ fn draw_top_view(area: &Area<'_>, results: &[EvalResult]) -> Result<()> {
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
