@@ -2,6 +2,7 @@
 
 mod args;
 mod cmd_topics;
+mod cmd_eval;
 
 use clap::Parser;
 use std::io::IsTerminal;
