@@ -23,9 +23,11 @@ pub mod deskew;
 pub mod error;
 pub mod eval;
 pub mod geom;
+pub mod imu;
 pub mod keyframe;
 pub mod output;
 pub mod report;
+pub mod solver;
 pub mod sync;
 pub mod time;
 
