@@ -19,6 +19,8 @@ pub mod calib;
 pub mod decode;
 pub mod error;
 pub mod geom;
+pub mod io;
+pub mod registration;
 pub mod report;
 pub mod time;
 

@@ -1,0 +1,3 @@
+//! Small file readers that are not bags.
+
+pub mod pointfile;

@@ -1,0 +1,233 @@
+//! Generalized-ICP (Segal, Haehnel, Thrun, RSS 2009), coarse to fine.
+//!
+//! Cost (paper eq. 2): `sum_i d_i^T (C_i^T + R C_i^S R^T)^-1 d_i` with `d_i = q_i - T p_i`, `q_i` the
+//! nearest target point of `T p_i` within the correspondence distance and `C` the plane-regularized
+//! covariances of [`super::covariance`]. Minimised by Levenberg-Marquardt on SE(3)
+//! ([`super::solver`]) at each stage of a voxel schedule (coarse voxels widen the basin of
+//! convergence, the finest stage sets the accuracy).
+
+use super::covariance::{self, CovarianceParams, sorted_eigen};
+use super::kdtree::KdTree;
+use super::solver::{self, Correspondence, CorrespondenceCost, Linearized, SolverParams};
+use super::voxel;
+use crate::error::{Error, Result};
+use crate::geom::Pose;
+use nalgebra::{Matrix3, Matrix6, Vector3};
+use serde::{Deserialize, Serialize};
+
+pub use super::solver::RobustKernel;
+
+/// One stage of the coarse-to-fine schedule.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stage {
+    /// Voxel edge for downsampling both clouds, metres (0 = no downsampling).
+    pub voxel_size_m: f64,
+    /// Correspondences farther than this are rejected, metres.
+    pub max_correspondence_distance_m: f64,
+}
+
+/// Parameters of [`align`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GicpParams {
+    /// Coarse-to-fine schedule, coarsest first.
+    pub stages: Vec<Stage>,
+    pub covariance: CovarianceParams,
+    pub kernel: RobustKernel,
+    pub solver: SolverParams,
+}
+
+impl Default for GicpParams {
+    fn default() -> Self {
+        Self {
+            stages: vec![
+                Stage {
+                    voxel_size_m: 1.0,
+                    max_correspondence_distance_m: 3.0,
+                },
+                Stage {
+                    voxel_size_m: 0.5,
+                    max_correspondence_distance_m: 1.5,
+                },
+                Stage {
+                    voxel_size_m: 0.25,
+                    max_correspondence_distance_m: 1.0,
+                },
+            ],
+            covariance: CovarianceParams::default(),
+            kernel: RobustKernel::None,
+            solver: SolverParams::default(),
+        }
+    }
+}
+
+/// Result of a registration (of the last stage, iterations summed over stages).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RegistrationResult {
+    /// Maps source coordinates into the target frame.
+    pub target_from_source: Pose,
+    /// The last stage met the step tolerance.
+    pub converged: bool,
+    pub iterations: usize,
+    /// Source points (after the last stage's downsampling) with a correspondence.
+    pub num_inliers: usize,
+    /// `num_inliers / source points` of the last stage.
+    pub fitness: f64,
+    /// RMSE of the inlier point distances, metres.
+    pub rmse_m: f64,
+    /// Gauss-Newton Hessian at the solution (state order rotation, translation).
+    pub hessian: Matrix6<f64>,
+    /// Smallest eigenvalue of `hessian` (degeneracy indicator).
+    pub min_eigenvalue: f64,
+    /// Largest over smallest eigenvalue of `hessian` (infinite when singular).
+    pub condition_number: f64,
+}
+
+/// A downsampled cloud with its kd-tree, covariances and normals.
+pub struct PreparedCloud {
+    pub tree: KdTree,
+    pub covariances: Vec<Matrix3<f64>>,
+    pub normals: Vec<Vector3<f64>>,
+}
+
+impl PreparedCloud {
+    /// Downsamples `points` with `voxel_size_m` and estimates covariances.
+    pub fn new(
+        points: &[Vector3<f64>],
+        voxel_size_m: f64,
+        params: &CovarianceParams,
+    ) -> Result<Self> {
+        let pts = voxel::downsample(points, voxel_size_m);
+        let tree = KdTree::new(&pts)?;
+        let (covariances, normals) = covariance::estimate(&pts, &tree, params);
+        Ok(Self {
+            tree,
+            covariances,
+            normals,
+        })
+    }
+
+    pub fn points(&self) -> &[Vector3<f64>] {
+        self.tree.points()
+    }
+}
+
+struct GicpCost<'a> {
+    target: &'a PreparedCloud,
+    source: &'a PreparedCloud,
+    max_dist2: f64,
+}
+
+impl CorrespondenceCost for GicpCost<'_> {
+    fn len(&self) -> usize {
+        self.source.points().len()
+    }
+
+    fn associate(&self, t: &Pose, i: usize) -> Option<usize> {
+        let p = self.source.points().get(i)?;
+        let tp = t * nalgebra::Point3::from(*p);
+        let nn = self.target.tree.nearest(&tp.coords)?;
+        (nn.dist2 <= self.max_dist2).then_some(nn.index)
+    }
+
+    fn residual(&self, t: &Pose, i: usize, j: usize) -> Option<Correspondence> {
+        let p = self.source.points().get(i)?;
+        let tp = t * nalgebra::Point3::from(*p);
+        let q = self.target.points().get(j)?;
+        let r = t.rotation.to_rotation_matrix().into_inner();
+        let c =
+            self.target.covariances.get(j)? + r * self.source.covariances.get(i)? * r.transpose();
+        Some(Correspondence {
+            residual: q - tp.coords,
+            information: c.try_inverse()?,
+            source_point: *p,
+        })
+    }
+}
+
+/// Eigenvalue summary of a Hessian: (min eigenvalue, condition number).
+pub fn hessian_conditioning(h: &Matrix6<f64>) -> (f64, f64) {
+    let e = nalgebra::SymmetricEigen::new(*h).eigenvalues;
+    let min = e.min();
+    let max = e.max();
+    let cond = if min > 0.0 { max / min } else { f64::INFINITY };
+    (min, cond)
+}
+
+/// Packs an optimizer outcome into a [`RegistrationResult`].
+pub fn to_result(
+    o: &solver::Optimized,
+    iterations: usize,
+    num_source: usize,
+) -> RegistrationResult {
+    let l: &Linearized = &o.last;
+    let (min_eigenvalue, condition_number) = hessian_conditioning(&l.hessian);
+    RegistrationResult {
+        target_from_source: o.target_from_source,
+        converged: o.converged,
+        iterations,
+        num_inliers: l.num_inliers,
+        fitness: if num_source == 0 {
+            0.0
+        } else {
+            l.num_inliers as f64 / num_source as f64
+        },
+        rmse_m: l.rmse_m(),
+        hessian: l.hessian,
+        min_eigenvalue,
+        condition_number,
+    }
+}
+
+/// Runs one GICP stage on prepared clouds.
+pub fn align_prepared(
+    target: &PreparedCloud,
+    source: &PreparedCloud,
+    init: &Pose,
+    max_correspondence_distance_m: f64,
+    params: &GicpParams,
+) -> RegistrationResult {
+    let cost = GicpCost {
+        target,
+        source,
+        max_dist2: max_correspondence_distance_m * max_correspondence_distance_m,
+    };
+    let o = solver::optimize(&cost, init, &params.kernel, &params.solver);
+    to_result(&o, o.iterations, source.points().len())
+}
+
+/// Registers `source` to `target` from `init` (`target_from_source` guess) through every stage.
+/// Errors when a stage leaves a cloud empty or finds no correspondence at all.
+pub fn align(
+    target: &[Vector3<f64>],
+    source: &[Vector3<f64>],
+    init: &Pose,
+    params: &GicpParams,
+) -> Result<RegistrationResult> {
+    let mut pose = *init;
+    let mut iterations = 0;
+    let mut last = None;
+    for (k, stage) in params.stages.iter().enumerate() {
+        let t = PreparedCloud::new(target, stage.voxel_size_m, &params.covariance)?;
+        let s = PreparedCloud::new(source, stage.voxel_size_m, &params.covariance)?;
+        let r = align_prepared(&t, &s, &pose, stage.max_correspondence_distance_m, params);
+        if r.num_inliers == 0 {
+            return Err(Error::Input(format!(
+                "GICP stage {k} (voxel {} m): no source point has a target point within {} m",
+                stage.voxel_size_m, stage.max_correspondence_distance_m
+            )));
+        }
+        iterations += r.iterations;
+        pose = r.target_from_source;
+        last = Some(r);
+    }
+    let mut r = last.ok_or_else(|| Error::Config("GICP needs at least one stage".into()))?;
+    r.iterations = iterations;
+    Ok(r)
+}
+
+/// Unit normal of a covariance (eigenvector of the smallest eigenvalue).
+pub fn normal_of(c: &Matrix3<f64>) -> Vector3<f64> {
+    sorted_eigen(c).1.column(0).into_owned()
+}
