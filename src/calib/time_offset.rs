@@ -1,0 +1,331 @@
+//! Clock offset of a LiDAR to the IMU from rotation during motion.
+//!
+//! Consecutive sweeps are registered (rotation-deskewed with the gyro at the current offset
+//! guess) to get the LiDAR's rotation between the sweeps' mean point times `t_a`, `t_b`
+//! (sensor clock). Expressed in the body frame with the calibrated extrinsic, it must equal the
+//! gyro's integrated rotation over `[t_a + d, t_b + d]` for the right offset `d` (rig convention
+//! `t_imu = t_sensor + d`). We minimise
+//! `S(d) = sum_k |Log(R_gyro(t_a + d, t_b + d)^T R_lidar,k)|^2`
+//! on a grid, refine the minimum with a parabola through neighbouring grid values, and report the
+//! standard deviation from the curvature: `sigma_d^2 = 2 sigma_r^2 / S''(d)` with
+//! `sigma_r^2 = S(d) / (3K - 1)` (Gauss-Newton covariance of a 1-parameter least-squares fit).
+//! The sensitivity comes from angular acceleration, so the segment must contain changing rotation.
+
+use crate::decode::{ImuSample, LidarScan};
+use crate::error::{Error, Result};
+use crate::geom::Pose;
+use crate::geom::lie::{exp_so3, log_so3};
+use crate::registration::gicp::{self, GicpParams, RobustKernel, Stage};
+use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of [`estimate`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TimeOffsetParams {
+    /// Offsets searched: initial guess +- this, seconds.
+    pub search_range_s: f64,
+    /// Grid step of the search, seconds.
+    pub grid_step_s: f64,
+    /// Sweep pairs used (evenly spread over the motion), per LiDAR.
+    pub max_pairs: usize,
+    /// Fewest pairs with an accepted registration.
+    pub min_pairs: usize,
+    /// Pairs whose registration fits worse than this inlier fraction are dropped.
+    pub min_fitness: f64,
+    /// Deskew-register-estimate rounds (the second uses the first round's offset to deskew).
+    pub rounds: usize,
+    pub min_range_m: f64,
+    pub max_range_m: f64,
+    pub gicp: GicpParams,
+}
+
+impl Default for TimeOffsetParams {
+    fn default() -> Self {
+        Self {
+            search_range_s: 0.25,
+            grid_step_s: 0.001,
+            max_pairs: 80,
+            min_pairs: 10,
+            min_fitness: 0.5,
+            rounds: 2,
+            min_range_m: 0.5,
+            max_range_m: 60.0,
+            gicp: GicpParams {
+                stages: vec![
+                    Stage {
+                        voxel_size_m: 0.5,
+                        max_correspondence_distance_m: 1.0,
+                    },
+                    Stage {
+                        voxel_size_m: 0.2,
+                        max_correspondence_distance_m: 0.4,
+                    },
+                ],
+                kernel: RobustKernel::Huber { scale_m: 0.1 },
+                ..GicpParams::default()
+            },
+        }
+    }
+}
+
+/// The estimate for one LiDAR.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TimeOffsetEstimate {
+    /// `t_imu = t_sensor + time_offset_s`.
+    pub time_offset_s: f64,
+    /// One-sigma uncertainty, seconds.
+    pub std_s: f64,
+    /// Sweep pairs used.
+    pub num_pairs: usize,
+    /// RMS of the rotation residuals at the optimum, degrees.
+    pub residual_rms_deg: f64,
+    /// RMS LiDAR rotation rate over the pairs used, deg/s (the signal).
+    pub rotation_rate_rms_deg_s: f64,
+}
+
+/// Body orientation from integrating the gyro (bias removed), sampled at the IMU stamps.
+pub struct GyroTrack {
+    t: Vec<i64>,
+    q: Vec<UnitQuaternion<f64>>,
+}
+
+impl GyroTrack {
+    /// Integrates `imu` (sorted) with the midpoint rule.
+    pub fn new(imu: &[ImuSample], gyro_bias: &Vector3<f64>) -> Self {
+        let mut t = Vec::with_capacity(imu.len());
+        let mut q = Vec::with_capacity(imu.len());
+        let mut cur = UnitQuaternion::identity();
+        for (k, m) in imu.iter().enumerate() {
+            if let Some(prev) = k.checked_sub(1).and_then(|j| imu.get(j)) {
+                let dt = (m.t.0 - prev.t.0) as f64 * 1e-9;
+                let w = 0.5 * (m.gyro_rad_s + prev.gyro_rad_s) - gyro_bias;
+                cur *= exp_so3(&(w * dt));
+            }
+            t.push(m.t.0);
+            q.push(cur);
+        }
+        Self { t, q }
+    }
+
+    /// Orientation at `t_ns` (IMU clock) by slerp, `None` outside the samples.
+    pub fn at(&self, t_ns: f64) -> Option<UnitQuaternion<f64>> {
+        let first = *self.t.first()? as f64;
+        let last = *self.t.last()? as f64;
+        if !(t_ns >= first && t_ns <= last) {
+            return None;
+        }
+        let k = self
+            .t
+            .partition_point(|&x| (x as f64) <= t_ns)
+            .clamp(1, self.t.len().max(2) - 1);
+        let (t0, t1) = (self.t[k - 1] as f64, self.t[k] as f64);
+        let s = if t1 > t0 {
+            (t_ns - t0) / (t1 - t0)
+        } else {
+            0.0
+        };
+        Some(self.q[k - 1].slerp(&self.q[k], s))
+    }
+
+    /// Body rotation from `a` to `b` (IMU clock, ns): `R(a)^T R(b)`.
+    pub fn between(&self, a_ns: f64, b_ns: f64) -> Option<UnitQuaternion<f64>> {
+        Some(self.at(a_ns)?.inverse() * self.at(b_ns)?)
+    }
+}
+
+/// Mean point time of a scan, ns (sensor clock).
+pub fn mean_time_ns(scan: &LidarScan) -> Option<f64> {
+    if scan.points.is_empty() {
+        return None;
+    }
+    let t0 = scan.points[0].t.0;
+    let s: f64 = scan.points.iter().map(|p| (p.t.0 - t0) as f64).sum();
+    Some(t0 as f64 + s / scan.points.len() as f64)
+}
+
+/// Points of `scan` rotated to the LiDAR orientation at `t_ref_ns` with the gyro (rotation-only
+/// deskew; the translation during one sweep is neglected).
+fn deskewed(
+    scan: &LidarScan,
+    t_ref_ns: f64,
+    offset_s: f64,
+    track: &GyroTrack,
+    body_from_lidar: &Pose,
+    p: &TimeOffsetParams,
+) -> Vec<Vector3<f64>> {
+    let r_bl = body_from_lidar.rotation;
+    let off = offset_s * 1e9;
+    let q_ref = track.at(t_ref_ns + off);
+    scan.points
+        .iter()
+        .filter_map(|pt| {
+            let v = Vector3::new(
+                f64::from(pt.xyz[0]),
+                f64::from(pt.xyz[1]),
+                f64::from(pt.xyz[2]),
+            );
+            let r = v.norm();
+            if !(r >= p.min_range_m && r <= p.max_range_m) {
+                return None;
+            }
+            let corr = match (q_ref, track.at(pt.t.0 as f64 + off)) {
+                (Some(a), Some(b)) => r_bl.inverse() * (a.inverse() * b) * r_bl,
+                _ => UnitQuaternion::identity(),
+            };
+            Some(corr * v)
+        })
+        .collect()
+}
+
+/// One registered pair: sensor-clock mean times and the LiDAR rotation a -> b in the body frame.
+#[derive(Clone, Copy, Debug)]
+struct Pair {
+    ta_ns: f64,
+    tb_ns: f64,
+    rotation: UnitQuaternion<f64>,
+}
+
+fn register_pair(
+    a: &LidarScan,
+    b: &LidarScan,
+    offset_s: f64,
+    track: &GyroTrack,
+    body_from_lidar: &Pose,
+    p: &TimeOffsetParams,
+) -> Option<Pair> {
+    let (ta, tb) = (mean_time_ns(a)?, mean_time_ns(b)?);
+    let pa = deskewed(a, ta, offset_s, track, body_from_lidar, p);
+    let pb = deskewed(b, tb, offset_s, track, body_from_lidar, p);
+    let r_bl = body_from_lidar.rotation;
+    let guess_body = track.between(ta + offset_s * 1e9, tb + offset_s * 1e9)?;
+    let init = Pose::from_parts(Translation3::identity(), r_bl.inverse() * guess_body * r_bl);
+    let r = gicp::align(&pa, &pb, &init, &p.gicp).ok()?;
+    (r.fitness >= p.min_fitness).then(|| Pair {
+        ta_ns: ta,
+        tb_ns: tb,
+        rotation: r_bl * r.target_from_source.rotation * r_bl.inverse(),
+    })
+}
+
+/// `S(d)` and the number of pairs inside the IMU span.
+fn cost(pairs: &[Pair], track: &GyroTrack, d_s: f64) -> (f64, usize) {
+    let off = d_s * 1e9;
+    let mut s = 0.0;
+    let mut n = 0;
+    for pr in pairs {
+        if let Some(g) = track.between(pr.ta_ns + off, pr.tb_ns + off) {
+            s += log_so3(&(g.inverse() * pr.rotation)).norm_squared();
+            n += 1;
+        }
+    }
+    (s, n)
+}
+
+/// Grid search plus parabolic refinement; returns (offset, S, S'').
+fn minimise(
+    pairs: &[Pair],
+    track: &GyroTrack,
+    center_s: f64,
+    p: &TimeOffsetParams,
+) -> Option<(f64, f64, f64)> {
+    let h = p.grid_step_s.max(1e-5);
+    let steps = (p.search_range_s / h).ceil() as i64;
+    let n_all = pairs.len();
+    let grid: Vec<(f64, f64)> = (-steps..=steps)
+        .map(|k| center_s + k as f64 * h)
+        .map(|d| {
+            let (s, n) = cost(pairs, track, d);
+            // Offsets that push pairs outside the IMU span are penalised as missing data.
+            (d, if n == n_all { s } else { f64::INFINITY })
+        })
+        .collect();
+    let (k, _) = grid
+        .iter()
+        .enumerate()
+        .filter(|(_, g)| g.1.is_finite())
+        .min_by(|a, b| a.1.1.total_cmp(&b.1.1))?;
+    let (k0, k2) = (k.checked_sub(1)?, k + 1);
+    let (sm, s0, sp) = (grid.get(k0)?.1, grid[k].1, grid.get(k2)?.1);
+    let curv = (sp - 2.0 * s0 + sm) / (h * h);
+    if !(curv > 0.0 && sm.is_finite() && sp.is_finite()) {
+        return None;
+    }
+    let shift = (0.5 * (sm - sp) / (sp - 2.0 * s0 + sm)).clamp(-1.0, 1.0) * h;
+    let d = grid[k].0 + shift;
+    Some((d, cost(pairs, track, d).0, curv))
+}
+
+/// Consecutive-scan index pairs with both scans outside `still`, evenly thinned to `max`.
+fn pick_pairs(scans: &[&LidarScan], moving: &dyn Fn(&LidarScan) -> bool, max: usize) -> Vec<usize> {
+    let all: Vec<usize> = (1..scans.len())
+        .filter(|&i| moving(scans[i - 1]) && moving(scans[i]))
+        .collect();
+    if all.len() <= max || max == 0 {
+        return all;
+    }
+    (0..max)
+        .filter_map(|k| all.get(k * all.len() / max))
+        .copied()
+        .collect()
+}
+
+/// Estimates the clock offset of the LiDAR whose time-sorted `scans` are given. `moving` says
+/// whether a scan lies in the motion part of the recording; `initial_offset_s` centres the search.
+pub fn estimate(
+    name: &str,
+    scans: &[&LidarScan],
+    body_from_lidar: &Pose,
+    track: &GyroTrack,
+    moving: &dyn Fn(&LidarScan) -> bool,
+    initial_offset_s: f64,
+    p: &TimeOffsetParams,
+) -> Result<TimeOffsetEstimate> {
+    let idx = pick_pairs(scans, moving, p.max_pairs);
+    let mut offset = initial_offset_s;
+    let mut out = None;
+    for _ in 0..p.rounds.max(1) {
+        let pairs: Vec<Pair> = idx
+            .par_iter()
+            .with_min_len(1)
+            .map(|&i| register_pair(scans[i - 1], scans[i], offset, track, body_from_lidar, p))
+            .collect::<Vec<_>>()
+            .into_iter()
+            .flatten()
+            .collect();
+        if pairs.len() < p.min_pairs {
+            return Err(Error::Calib(format!(
+                "{name}: time offset needs motion: only {} registered sweep pairs outside the stationary segment (need {})",
+                pairs.len(),
+                p.min_pairs
+            )));
+        }
+        let (d, s, curv) = minimise(&pairs, track, offset, p).ok_or_else(|| {
+            Error::Calib(format!(
+                "{name}: time offset: no clear minimum within +-{} s of {} s (too little rotation change, or the offset lies outside the search range)",
+                p.search_range_s, offset
+            ))
+        })?;
+        offset = d;
+        out = Some(summarise(&pairs, d, s, curv));
+    }
+    out.ok_or_else(|| Error::Calib(format!("{name}: time offset: no estimate")))
+}
+
+fn summarise(pairs: &[Pair], d: f64, s: f64, curv: f64) -> TimeOffsetEstimate {
+    let k = pairs.len() as f64;
+    let sigma_r2 = s / (3.0 * k - 1.0).max(1.0);
+    let rate2: f64 = pairs
+        .iter()
+        .map(|p| (log_so3(&p.rotation).norm() / ((p.tb_ns - p.ta_ns) * 1e-9).max(1e-6)).powi(2))
+        .sum::<f64>()
+        / k;
+    TimeOffsetEstimate {
+        time_offset_s: d,
+        std_s: (2.0 * sigma_r2 / curv).sqrt(),
+        num_pairs: pairs.len(),
+        residual_rms_deg: (s / k).sqrt().to_degrees(),
+        rotation_rate_rms_deg_s: rate2.sqrt().to_degrees(),
+    }
+}
