@@ -18,8 +18,10 @@
 pub mod calib;
 pub mod decode;
 pub mod error;
+pub mod features;
 pub mod geom;
 pub mod report;
+pub mod spatial;
 pub mod time;
 
 pub use error::{Error, Result};

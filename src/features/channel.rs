@@ -1,0 +1,372 @@
+//! Analysis of one channel (ring or line): continuity, breaks, along-channel scatter test and
+//! per-sector caps. See the parent module docs for the method.
+
+use super::FeatureLabel;
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+
+/// The per-channel thresholds, shared by both LiDAR kinds (built from their params).
+#[derive(Clone, Debug)]
+pub(crate) struct ChannelConfig {
+    pub min_range_m: f64,
+    pub max_range_m: f64,
+    pub depth_jump_m: f64,
+    pub depth_jump_ratio: f64,
+    pub gap_ratio: f64,
+    pub half_window: usize,
+    pub plane_max_ratio: f64,
+    pub arm_max_ratio: f64,
+    pub edge_min_ratio: f64,
+    pub edge_max_cos: f64,
+    pub grazing_max_cos: f64,
+    /// Range noise (1 sigma) of the sensor: its square is added to the straightness bounds.
+    pub noise_m: f64,
+    pub occlusion_margin: usize,
+    pub sectors: usize,
+    pub max_edges_per_sector: usize,
+    pub max_planes_per_sector: usize,
+}
+
+/// A valid point of a channel: position in the sensor frame, range, index in the input.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ChannelPt {
+    pub p: Vector3<f64>,
+    pub range: f64,
+    pub src: usize,
+}
+
+/// What the analysis found for one point of a channel.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct PointEval {
+    /// Full window inside a continuous segment, not grazing, not occluded.
+    pub usable: bool,
+    pub grazing: bool,
+    pub occluded: bool,
+    /// `l2 / l1` of the centred window (the bend).
+    pub bend: f64,
+    /// Edge label (line or break), if any.
+    pub label: Option<FeatureLabel>,
+    /// Plane score (smaller = flatter) if the point is a plane.
+    pub plane_score: Option<f64>,
+}
+
+/// Running sums for O(1) window scatter matrices.
+struct Prefix {
+    s1: Vec<Vector3<f64>>,
+    s2: Vec<Matrix3<f64>>,
+}
+
+impl Prefix {
+    fn new(pts: &[ChannelPt]) -> Prefix {
+        // Relative to the first point, so the sums stay well conditioned.
+        let origin = pts.first().map(|c| c.p).unwrap_or_else(Vector3::zeros);
+        let mut s1 = Vec::with_capacity(pts.len() + 1);
+        let mut s2 = Vec::with_capacity(pts.len() + 1);
+        let (mut a, mut b) = (Vector3::zeros(), Matrix3::zeros());
+        s1.push(a);
+        s2.push(b);
+        for c in pts {
+            let d = c.p - origin;
+            a += d;
+            b += d * d.transpose();
+            s1.push(a);
+            s2.push(b);
+        }
+        Prefix { s1, s2 }
+    }
+
+    /// Eigen-analysis of points `lo..=hi`. `None` if degenerate (all points equal).
+    fn line_fit(&self, lo: usize, hi: usize) -> Option<Fit> {
+        let n = (hi + 1).checked_sub(lo)? as f64;
+        let m1 = (self.s1.get(hi + 1)? - self.s1.get(lo)?) / n;
+        let m2 = (self.s2.get(hi + 1)? - self.s2.get(lo)?) / n;
+        let cov = m2 - m1 * m1.transpose();
+        let eig = SymmetricEigen::new(cov);
+        let mut order = [0usize, 1, 2];
+        order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+        let l1 = eig.eigenvalues[order[0]];
+        let l2 = eig.eigenvalues[order[1]].max(0.0);
+        (l1 > 0.0).then(|| Fit {
+            l1,
+            l2,
+            dir: eig.eigenvectors.column(order[0]).into_owned(),
+        })
+    }
+}
+
+/// Largest two scatter eigenvalues of a run of points and its principal direction.
+#[derive(Clone, Copy, Debug)]
+struct Fit {
+    l1: f64,
+    l2: f64,
+    dir: Vector3<f64>,
+}
+
+impl Fit {
+    /// Straight within `ratio` of the spread plus the sensor noise.
+    fn is_straight(&self, ratio: f64, noise_m: f64) -> bool {
+        self.l2 < ratio * self.l1 + noise_m * noise_m
+    }
+}
+
+/// Analyses one channel in time order; one [`PointEval`] per point.
+pub(crate) fn analyze(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<PointEval> {
+    let mut ev = vec![PointEval::default(); pts.len()];
+    let seg = segment_ids(pts, cfg);
+    let prefix = Prefix::new(pts);
+    mark_jumps(pts, &seg, &prefix, cfg, &mut ev);
+    for i in 0..pts.len() {
+        scatter_test(pts, &seg, &prefix, cfg, i, &mut ev);
+    }
+    suppress_non_max_lines(&mut ev, cfg.half_window);
+    ev
+}
+
+/// Kind of discontinuity between consecutive points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Step {
+    Continuous,
+    Jump,
+    Gap,
+}
+
+fn step(a: &ChannelPt, b: &ChannelPt, cfg: &ChannelConfig) -> Step {
+    let r = a.range.min(b.range);
+    if (a.range - b.range).abs() > cfg.depth_jump_m + cfg.depth_jump_ratio * r {
+        Step::Jump
+    } else if (a.p - b.p).norm() > cfg.gap_ratio * r {
+        Step::Gap
+    } else {
+        Step::Continuous
+    }
+}
+
+/// Segment id per point: consecutive continuous points share an id.
+fn segment_ids(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<usize> {
+    let mut ids = Vec::with_capacity(pts.len());
+    let mut id = 0usize;
+    for (i, c) in pts.iter().enumerate() {
+        if let Some(prev) = i.checked_sub(1).and_then(|j| pts.get(j))
+            && step(prev, c, cfg) != Step::Continuous
+        {
+            id += 1;
+        }
+        ids.push(id);
+    }
+    ids
+}
+
+/// Breaks on the near side of each depth jump, occlusion marks on the far side.
+fn mark_jumps(
+    pts: &[ChannelPt],
+    seg: &[usize],
+    prefix: &Prefix,
+    cfg: &ChannelConfig,
+    ev: &mut [PointEval],
+) {
+    for (i, pair) in pts.windows(2).enumerate() {
+        let [a, b] = pair else { continue };
+        if step(a, b, cfg) != Step::Jump {
+            continue;
+        }
+        // near side: i (arm goes backwards) or i + 1 (arm goes forwards)
+        let (near, far, dir_back) = if a.range < b.range {
+            (i, i + 1, true)
+        } else {
+            (i + 1, i, false)
+        };
+        mark_occluded(seg, far, !dir_back, cfg.occlusion_margin, ev);
+        if let Some(arm) = arm_range(seg, near, cfg.half_window, dir_back)
+            && arm_is_clean(pts, prefix, arm, near, cfg)
+            && let Some(e) = ev.get_mut(near)
+        {
+            e.label = Some(FeatureLabel::Break);
+        }
+    }
+}
+
+/// Marks `margin` points of the far segment starting at `far`, going away from the jump.
+fn mark_occluded(seg: &[usize], far: usize, backwards: bool, margin: usize, ev: &mut [PointEval]) {
+    let Some(&id) = seg.get(far) else { return };
+    for k in 0..margin {
+        let j = if backwards {
+            far.checked_sub(k)
+        } else {
+            Some(far + k)
+        };
+        match j {
+            Some(j) if seg.get(j) == Some(&id) => {
+                if let Some(e) = ev.get_mut(j) {
+                    e.occluded = true;
+                }
+            }
+            _ => break,
+        }
+    }
+}
+
+/// The index range of the arm from `i` over `half` neighbours in one direction, if the whole
+/// arm lies in `i`'s segment.
+fn arm_range(seg: &[usize], i: usize, half: usize, backwards: bool) -> Option<(usize, usize)> {
+    let (lo, hi) = if backwards {
+        (i.checked_sub(half)?, i)
+    } else {
+        (i, i + half)
+    };
+    let id = seg.get(i)?;
+    (seg.get(lo)? == id && seg.get(hi)? == id).then_some((lo, hi))
+}
+
+/// An arm is clean if it is straight and not seen at grazing incidence.
+fn arm_is_clean(
+    pts: &[ChannelPt],
+    prefix: &Prefix,
+    (lo, hi): (usize, usize),
+    at: usize,
+    cfg: &ChannelConfig,
+) -> bool {
+    let Some(fit) = prefix.line_fit(lo, hi) else {
+        return false;
+    };
+    fit.is_straight(cfg.arm_max_ratio, cfg.noise_m) && !is_grazing(pts, at, &fit.dir, cfg)
+}
+
+fn is_grazing(pts: &[ChannelPt], at: usize, dir: &Vector3<f64>, cfg: &ChannelConfig) -> bool {
+    pts.get(at)
+        .is_none_or(|c| (dir.dot(&c.p) / c.range).abs() > cfg.grazing_max_cos)
+}
+
+/// The centred-window test: plane (straight) or line edge (bent, two straight arms).
+fn scatter_test(
+    pts: &[ChannelPt],
+    seg: &[usize],
+    prefix: &Prefix,
+    cfg: &ChannelConfig,
+    i: usize,
+    ev: &mut [PointEval],
+) {
+    let k = cfg.half_window;
+    let (Some(left), Some(right)) = (arm_range(seg, i, k, true), arm_range(seg, i, k, false))
+    else {
+        return;
+    };
+    let Some(fit) = prefix.line_fit(left.0, right.1) else {
+        return;
+    };
+    let grazing = is_grazing(pts, i, &fit.dir, cfg);
+    let Some(e) = ev.get_mut(i) else { return };
+    e.bend = fit.l2 / fit.l1;
+    e.grazing = grazing;
+    e.usable = !grazing && !e.occluded;
+    if !e.usable || e.label.is_some() {
+        return;
+    }
+    // "Bent" must beat the noise clearly (2 sigma); "straight" allows 1 sigma.
+    let bent = !fit.is_straight(cfg.edge_min_ratio, 2.0 * cfg.noise_m);
+    if bent && is_corner(pts, prefix, left, right, i, cfg) {
+        e.label = Some(FeatureLabel::Line);
+    } else if fit.is_straight(cfg.plane_max_ratio, cfg.noise_m) {
+        e.plane_score = Some(e.bend);
+    }
+}
+
+fn is_corner(
+    pts: &[ChannelPt],
+    prefix: &Prefix,
+    left: (usize, usize),
+    right: (usize, usize),
+    i: usize,
+    cfg: &ChannelConfig,
+) -> bool {
+    let (Some(l), Some(r)) = (
+        prefix.line_fit(left.0, left.1),
+        prefix.line_fit(right.0, right.1),
+    ) else {
+        return false;
+    };
+    l.is_straight(cfg.arm_max_ratio, cfg.noise_m)
+        && r.is_straight(cfg.arm_max_ratio, cfg.noise_m)
+        && l.dir.dot(&r.dir).abs() < cfg.edge_max_cos
+        && !is_grazing(pts, i, &l.dir, cfg)
+        && !is_grazing(pts, i, &r.dir, cfg)
+}
+
+/// Keeps a line edge only where its bend is the largest among line edges within `half` points
+/// (ties go to the earlier point), so one corner crossing gives one edge per channel.
+fn suppress_non_max_lines(ev: &mut [PointEval], half: usize) {
+    let is_line = |e: &PointEval| e.label == Some(FeatureLabel::Line);
+    let keep: Vec<bool> = (0..ev.len())
+        .map(|i| {
+            let Some(e) = ev.get(i).filter(|e| is_line(e)) else {
+                return false;
+            };
+            let lo = i.saturating_sub(half);
+            let hi = (i + half).min(ev.len().saturating_sub(1));
+            (lo..=hi).all(|j| {
+                ev.get(j)
+                    .is_none_or(|o| !is_line(o) || o.bend < e.bend || (o.bend == e.bend && j >= i))
+            })
+        })
+        .collect();
+    for (e, k) in ev.iter_mut().zip(keep) {
+        if is_line(e) && !k {
+            e.label = None;
+        }
+    }
+}
+
+/// Applies the per-sector caps: returns (edge index, label) and plane indices, in channel order.
+pub(crate) fn select(
+    ev: &[PointEval],
+    cfg: &ChannelConfig,
+) -> (Vec<(usize, FeatureLabel)>, Vec<usize>) {
+    let n = ev.len();
+    let (mut edges, mut planes) = (Vec::new(), Vec::new());
+    for s in 0..cfg.sectors {
+        let lo = n * s / cfg.sectors;
+        let hi = n * (s + 1) / cfg.sectors;
+        select_sector(ev, lo, hi, cfg, &mut edges, &mut planes);
+    }
+    edges.sort_unstable_by_key(|(i, _)| *i);
+    planes.sort_unstable();
+    (edges, planes)
+}
+
+fn select_sector(
+    ev: &[PointEval],
+    lo: usize,
+    hi: usize,
+    cfg: &ChannelConfig,
+    edges: &mut Vec<(usize, FeatureLabel)>,
+    planes: &mut Vec<usize>,
+) {
+    let sector = ev.get(lo..hi).unwrap_or(&[]);
+    // Breaks first (rank 0), then lines by decreasing bend; ties by index.
+    let mut e: Vec<(u8, f64, usize, FeatureLabel)> = sector
+        .iter()
+        .enumerate()
+        .filter_map(|(j, p)| {
+            p.label.map(|l| {
+                let rank = u8::from(l != FeatureLabel::Break);
+                (rank, -p.bend, lo + j, l)
+            })
+        })
+        .collect();
+    e.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+    edges.extend(
+        e.into_iter()
+            .take(cfg.max_edges_per_sector)
+            .map(|(_, _, i, l)| (i, l)),
+    );
+    let mut p: Vec<(f64, usize)> = sector
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.label.is_none())
+        .filter_map(|(j, p)| p.plane_score.map(|s| (s, lo + j)))
+        .collect();
+    p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    planes.extend(
+        p.into_iter()
+            .take(cfg.max_planes_per_sector)
+            .map(|(_, i)| i),
+    );
+}

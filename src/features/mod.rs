@@ -1,0 +1,434 @@
+//! Unified channel-based feature extraction for spinning and solid-state LiDARs (paper section
+//! III-C.1, after LIO-Livox's detector and LiLi-OM's scatter-matrix test; see
+//! `docs/anchors.md` 3.A.5 and 3.B.1).
+//!
+//! # Input
+//! One LiDAR's deskewed points of one sweep, **in that LiDAR's own frame** (never transform
+//! before extraction: the anchor's ring-from-elevation in another frame misbins points), as
+//! [`LidarPoint`]s. The `ring` field is the channel: the ring of a spinning LiDAR or the `line`
+//! of a Livox. Points are grouped by channel and ordered by time within it here, so the caller
+//! may pass them in any order. Non-finite points and points outside `[min_range_m, max_range_m]`
+//! are dropped.
+//!
+//! # Per channel (both kinds)
+//! 1. **Continuity**: consecutive points whose range differs by more than
+//!    `depth_jump_m + depth_jump_ratio * r` are a depth jump; a spatial step larger than
+//!    `gap_ratio * r` without a depth jump is a gap (missing returns). Both split the channel into
+//!    continuous segments.
+//! 2. **Breaks** (`F_Eb`): at a depth jump, the point on the near side is a break if the arm of
+//!    points behind it is straight and not seen at grazing incidence. The far side is occluded:
+//!    its first `occlusion_margin` points are not features (the surface continues behind the
+//!    occluder, so its "end" there is not a real edge).
+//! 3. **Scatter test** over the `2 * half_window + 1` neighbours along the channel: with the
+//!    eigenvalues `l1 >= l2` of the scatter matrix, a straight window (`l2 < plane_max_ratio * l1`)
+//!    is a plane point (a plane cut by a scan line is locally straight); a bent window
+//!    (`l2 > edge_min_ratio * l1`) whose left and right arms are each straight and meet at an
+//!    angle (|cos| < `edge_max_cos`) is a line edge (`F_El`), kept only where the bend is a local
+//!    maximum. Windows whose direction is nearly along the beam (`|cos| > grazing_max_cos`) are
+//!    grazing and give neither.
+//! 4. **Caps**: each channel is cut into `sectors` parts by index; each part keeps at most
+//!    `max_edges_per_sector` edges (breaks first, then the sharpest lines) and
+//!    `max_planes_per_sector` planes (the flattest).
+//!
+//! # Solid-state (Livox, non-repetitive)
+//! A Livox line is the trace of one laser through a rosette-like pattern: neighbours in time are
+//! spatially adjacent over short spans, so steps 1-2 and the line-edge search of step 3 run along
+//! the line, but the trace itself curves at pattern turn-arounds, so "straight window" says
+//! nothing about planarity. Planes are instead decided by a 3D scatter test over the `knn`
+//! nearest points of the whole sweep (LiLi-OM's block idea without its fixed 6-line grid):
+//! `l3 < knn_plane_ratio * l2`. Line-edge candidates must also be non-planar in 3D
+//! (`l3 > knn_edge_min_ratio * l2`), which removes bends caused by the pattern on flat walls.
+//!
+//! # Output
+//! [`FeatureSet`] with edges and planes in the sensor frame, ordered by channel then time.
+//! Deterministic: channels run in parallel with rayon, each independently, collected in order.
+
+mod channel;
+pub mod label;
+
+pub use label::FeatureLabel;
+
+use crate::calib::{LidarKind, SensorId};
+use crate::decode::LidarPoint;
+use crate::spatial::{KnnIndex, Neighbour, scatter};
+use crate::time::Stamp;
+use channel::{ChannelConfig, ChannelPt, PointEval};
+use nalgebra::Vector3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One feature point. `xyz` is in the frame named by the container: the sensor frame in a
+/// [`FeatureSet`], the body frame in a `merge::MergedFrame`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FeaturePoint {
+    pub xyz: Vector3<f64>,
+    /// Absolute time of the return (reference clock after sync/deskew).
+    pub t: Stamp,
+    pub intensity: f32,
+    pub sensor: SensorId,
+    /// Ring or line the point came from.
+    pub channel: u16,
+    pub label: FeatureLabel,
+}
+
+/// Counts for diagnostics (`run.json`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct FeatureStats {
+    pub input_points: usize,
+    /// After dropping non-finite and out-of-range points.
+    pub valid_points: usize,
+    pub channels: usize,
+    pub grazing_points: usize,
+    pub occluded_points: usize,
+    pub lines: usize,
+    pub breaks: usize,
+}
+
+/// Features of one LiDAR for one sweep, in that LiDAR's frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FeatureSet {
+    pub sensor: SensorId,
+    /// `F_E` = lines + breaks.
+    pub edges: Vec<FeaturePoint>,
+    /// `F_P`.
+    pub planes: Vec<FeaturePoint>,
+    pub stats: FeatureStats,
+}
+
+/// `[features]`: one table per LiDAR kind.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FeatureParams {
+    pub spinning: SpinningParams,
+    pub solid_state: SolidStateParams,
+}
+
+/// `[features.spinning]` (VLP-16-like rings).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SpinningParams {
+    pub min_range_m: f64,
+    pub max_range_m: f64,
+    /// Absolute part of the depth-jump threshold (the paper's d_th).
+    pub depth_jump_m: f64,
+    /// Range-proportional part of the depth-jump threshold.
+    pub depth_jump_ratio: f64,
+    /// A step longer than `gap_ratio * range` between neighbours splits a segment.
+    pub gap_ratio: f64,
+    /// Neighbours on each side used by the scatter test.
+    pub half_window: usize,
+    pub plane_max_ratio: f64,
+    /// Max `l2/l1` of each arm of a line edge (arms must be straight).
+    pub arm_max_ratio: f64,
+    pub edge_min_ratio: f64,
+    /// Max |cos| between the two arms of a line edge (0.866: bend of at least 30 degrees).
+    pub edge_max_cos: f64,
+    /// Max |cos| between a local direction and the beam (0.966: incidence of at least 15 degrees).
+    pub grazing_max_cos: f64,
+    /// Range noise of the sensor (1 sigma, m); added to the straightness bounds.
+    pub noise_m: f64,
+    pub occlusion_margin: usize,
+    pub sectors: usize,
+    pub max_edges_per_sector: usize,
+    pub max_planes_per_sector: usize,
+}
+
+impl Default for SpinningParams {
+    fn default() -> Self {
+        SpinningParams {
+            min_range_m: 1.0,
+            max_range_m: 100.0,
+            depth_jump_m: 0.3,
+            depth_jump_ratio: 0.03,
+            gap_ratio: 0.05,
+            half_window: 5,
+            plane_max_ratio: 0.002,
+            arm_max_ratio: 0.01,
+            edge_min_ratio: 0.02,
+            edge_max_cos: 0.866,
+            grazing_max_cos: 0.966,
+            noise_m: 0.01,
+            occlusion_margin: 3,
+            sectors: 6,
+            max_edges_per_sector: 20,
+            max_planes_per_sector: 200,
+        }
+    }
+}
+
+/// `[features.solid_state]` (Livox Horizon-like lines).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolidStateParams {
+    pub min_range_m: f64,
+    pub max_range_m: f64,
+    pub depth_jump_m: f64,
+    pub depth_jump_ratio: f64,
+    pub gap_ratio: f64,
+    pub half_window: usize,
+    pub arm_max_ratio: f64,
+    pub edge_min_ratio: f64,
+    pub edge_max_cos: f64,
+    pub grazing_max_cos: f64,
+    pub noise_m: f64,
+    pub occlusion_margin: usize,
+    pub sectors: usize,
+    pub max_edges_per_sector: usize,
+    pub max_planes_per_sector: usize,
+    /// Neighbours (whole sweep, 3D) for the plane test.
+    pub knn: usize,
+    /// Neighbours farther than this (times range / 10 m, at least this) are not used.
+    pub knn_max_dist_m: f64,
+    /// Plane if `l3 < knn_plane_ratio * l2` over the 3D neighbours.
+    pub knn_plane_ratio: f64,
+    /// A line edge needs `l3 > knn_edge_min_ratio * l2` over the 3D neighbours.
+    pub knn_edge_min_ratio: f64,
+}
+
+impl Default for SolidStateParams {
+    fn default() -> Self {
+        SolidStateParams {
+            min_range_m: 1.0,
+            max_range_m: 200.0,
+            depth_jump_m: 0.3,
+            depth_jump_ratio: 0.03,
+            gap_ratio: 0.05,
+            half_window: 4,
+            arm_max_ratio: 0.01,
+            edge_min_ratio: 0.02,
+            edge_max_cos: 0.866,
+            grazing_max_cos: 0.966,
+            noise_m: 0.01,
+            occlusion_margin: 3,
+            sectors: 40,
+            max_edges_per_sector: 10,
+            max_planes_per_sector: 100,
+            knn: 8,
+            knn_max_dist_m: 0.5,
+            knn_plane_ratio: 0.05,
+            knn_edge_min_ratio: 0.1,
+        }
+    }
+}
+
+impl SpinningParams {
+    fn channel(&self) -> ChannelConfig {
+        ChannelConfig {
+            min_range_m: self.min_range_m,
+            max_range_m: self.max_range_m,
+            depth_jump_m: self.depth_jump_m,
+            depth_jump_ratio: self.depth_jump_ratio,
+            gap_ratio: self.gap_ratio,
+            half_window: self.half_window.max(2),
+            plane_max_ratio: self.plane_max_ratio,
+            arm_max_ratio: self.arm_max_ratio,
+            edge_min_ratio: self.edge_min_ratio,
+            edge_max_cos: self.edge_max_cos,
+            grazing_max_cos: self.grazing_max_cos,
+            noise_m: self.noise_m,
+            occlusion_margin: self.occlusion_margin,
+            sectors: self.sectors.max(1),
+            max_edges_per_sector: self.max_edges_per_sector,
+            max_planes_per_sector: self.max_planes_per_sector,
+        }
+    }
+}
+
+impl SolidStateParams {
+    fn channel(&self) -> ChannelConfig {
+        ChannelConfig {
+            min_range_m: self.min_range_m,
+            max_range_m: self.max_range_m,
+            depth_jump_m: self.depth_jump_m,
+            depth_jump_ratio: self.depth_jump_ratio,
+            gap_ratio: self.gap_ratio,
+            half_window: self.half_window.max(2),
+            // Along-line straightness says nothing about planarity for a Livox trace.
+            plane_max_ratio: f64::INFINITY,
+            arm_max_ratio: self.arm_max_ratio,
+            edge_min_ratio: self.edge_min_ratio,
+            edge_max_cos: self.edge_max_cos,
+            grazing_max_cos: self.grazing_max_cos,
+            noise_m: self.noise_m,
+            occlusion_margin: self.occlusion_margin,
+            sectors: self.sectors.max(1),
+            max_edges_per_sector: self.max_edges_per_sector,
+            max_planes_per_sector: self.max_planes_per_sector,
+        }
+    }
+}
+
+/// Extracts edge and plane features of one LiDAR sweep (see the module docs).
+pub fn extract_features(
+    sensor: SensorId,
+    kind: LidarKind,
+    points: &[LidarPoint],
+    params: &FeatureParams,
+) -> FeatureSet {
+    let cfg = match kind {
+        LidarKind::Spinning => params.spinning.channel(),
+        LidarKind::SolidState => params.solid_state.channel(),
+    };
+    let channels = group_channels(points, &cfg);
+    let mut evals: Vec<Vec<PointEval>> = channels
+        .par_iter()
+        .map(|(_, pts)| channel::analyze(pts, &cfg))
+        .collect();
+    if kind == LidarKind::SolidState {
+        confirm_with_knn(&channels, &mut evals, &params.solid_state);
+    }
+    assemble(sensor, points, &channels, &evals, &cfg)
+}
+
+/// Groups valid points by channel (ascending), each channel in time order (ties: input order).
+fn group_channels(points: &[LidarPoint], cfg: &ChannelConfig) -> Vec<(u16, Vec<ChannelPt>)> {
+    let mut map: BTreeMap<u16, Vec<ChannelPt>> = BTreeMap::new();
+    for (src, lp) in points.iter().enumerate() {
+        let p = Vector3::new(lp.xyz[0] as f64, lp.xyz[1] as f64, lp.xyz[2] as f64);
+        let range = p.norm();
+        if !range.is_finite() || range < cfg.min_range_m || range > cfg.max_range_m {
+            continue;
+        }
+        map.entry(lp.ring)
+            .or_default()
+            .push(ChannelPt { p, range, src });
+    }
+    let mut out: Vec<(u16, Vec<ChannelPt>)> = map.into_iter().collect();
+    for (_, pts) in &mut out {
+        pts.sort_by_key(|c| (points.get(c.src).map(|lp| lp.t), c.src));
+    }
+    out
+}
+
+/// Solid-state plane and line-edge decisions from a 3D neighbourhood over the whole sweep.
+fn confirm_with_knn(
+    channels: &[(u16, Vec<ChannelPt>)],
+    evals: &mut [Vec<PointEval>],
+    params: &SolidStateParams,
+) {
+    let all: Vec<[f64; 3]> = channels
+        .iter()
+        .flat_map(|(_, pts)| pts.iter().map(|c| [c.p.x, c.p.y, c.p.z]))
+        .collect();
+    let index = KnnIndex::new(&all);
+    channels
+        .par_iter()
+        .zip(evals.par_iter_mut())
+        .for_each(|((_, pts), ev)| {
+            let mut nb = Vec::new();
+            for (c, e) in pts.iter().zip(ev.iter_mut()) {
+                knn_decide(c, e, &index, &all, params, &mut nb);
+            }
+        });
+}
+
+fn knn_decide(
+    c: &ChannelPt,
+    e: &mut PointEval,
+    index: &KnnIndex,
+    all: &[[f64; 3]],
+    params: &SolidStateParams,
+    nb: &mut Vec<Neighbour>,
+) {
+    let wants_plane = e.usable && e.label.is_none();
+    let is_line = e.label == Some(FeatureLabel::Line);
+    if !wants_plane && !is_line {
+        return;
+    }
+    let Some(ratio) = knn_flatness(c, index, all, params, nb) else {
+        e.plane_score = None;
+        if is_line {
+            e.label = None;
+        }
+        return;
+    };
+    if is_line && ratio <= params.knn_edge_min_ratio {
+        e.label = None;
+    }
+    e.plane_score = (wants_plane && ratio < params.knn_plane_ratio).then_some(ratio);
+}
+
+/// `l3 / l2` of the point's 3D neighbourhood, `None` if too few neighbours are close enough.
+fn knn_flatness(
+    c: &ChannelPt,
+    index: &KnnIndex,
+    all: &[[f64; 3]],
+    params: &SolidStateParams,
+    nb: &mut Vec<Neighbour>,
+) -> Option<f64> {
+    index.nearest(&[c.p.x, c.p.y, c.p.z], params.knn, nb);
+    let max_d = params.knn_max_dist_m * (c.range / 10.0).max(1.0);
+    let close = nb.iter().filter(|n| n.dist2 <= max_d * max_d);
+    let pts: Vec<Vector3<f64>> = close
+        .filter_map(|n| all.get(n.index).map(|a| Vector3::new(a[0], a[1], a[2])))
+        .collect();
+    if pts.len() < 5 {
+        return None;
+    }
+    let s = scatter(pts.iter().copied())?;
+    (s.lambda[1] > 0.0).then(|| s.lambda[2] / s.lambda[1])
+}
+
+fn assemble(
+    sensor: SensorId,
+    points: &[LidarPoint],
+    channels: &[(u16, Vec<ChannelPt>)],
+    evals: &[Vec<PointEval>],
+    cfg: &ChannelConfig,
+) -> FeatureSet {
+    let mut set = FeatureSet {
+        sensor,
+        edges: Vec::new(),
+        planes: Vec::new(),
+        stats: FeatureStats {
+            input_points: points.len(),
+            channels: channels.len(),
+            ..Default::default()
+        },
+    };
+    for ((ring, pts), ev) in channels.iter().zip(evals) {
+        set.stats.valid_points += pts.len();
+        set.stats.grazing_points += ev.iter().filter(|e| e.grazing).count();
+        set.stats.occluded_points += ev.iter().filter(|e| e.occluded).count();
+        let (edges, planes) = channel::select(ev, cfg);
+        let make = |i: usize, label| feature_point(sensor, *ring, points, pts, i, label);
+        set.edges
+            .extend(edges.into_iter().filter_map(|(i, l)| make(i, l)));
+        set.planes.extend(
+            planes
+                .into_iter()
+                .filter_map(|i| make(i, FeatureLabel::Plane)),
+        );
+    }
+    set.stats.lines = count(&set.edges, FeatureLabel::Line);
+    set.stats.breaks = count(&set.edges, FeatureLabel::Break);
+    set
+}
+
+fn count(points: &[FeaturePoint], label: FeatureLabel) -> usize {
+    points.iter().filter(|p| p.label == label).count()
+}
+
+fn feature_point(
+    sensor: SensorId,
+    ring: u16,
+    points: &[LidarPoint],
+    pts: &[ChannelPt],
+    i: usize,
+    label: FeatureLabel,
+) -> Option<FeaturePoint> {
+    let c = pts.get(i)?;
+    let lp = points.get(c.src)?;
+    Some(FeaturePoint {
+        xyz: c.p,
+        t: lp.t,
+        intensity: lp.intensity,
+        sensor,
+        channel: ring,
+        label,
+    })
+}
+
+#[cfg(test)]
+mod tests;

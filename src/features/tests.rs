@@ -1,0 +1,348 @@
+//! Closed-form synthetic scenes: rays cast from the sensor origin against finite planar patches.
+
+use super::*;
+use crate::time::Stamp;
+
+/// A finite planar patch: `center + a*u + b*v` for |a| <= half_u, |b| <= half_v.
+struct Patch {
+    center: Vector3<f64>,
+    u: Vector3<f64>,
+    v: Vector3<f64>,
+    half_u: f64,
+    half_v: f64,
+}
+
+impl Patch {
+    fn new(center: [f64; 3], u: [f64; 3], v: [f64; 3], half_u: f64, half_v: f64) -> Patch {
+        Patch {
+            center: Vector3::from(center),
+            u: Vector3::from(u).normalize(),
+            v: Vector3::from(v).normalize(),
+            half_u,
+            half_v,
+        }
+    }
+
+    fn normal(&self) -> Vector3<f64> {
+        self.u.cross(&self.v).normalize()
+    }
+
+    /// Ray parameter of the hit, if any.
+    fn hit(&self, dir: &Vector3<f64>) -> Option<f64> {
+        let n = self.normal();
+        let den = n.dot(dir);
+        if den.abs() < 1e-12 {
+            return None;
+        }
+        let t = n.dot(&self.center) / den;
+        let d = dir * t - self.center;
+        (t > 0.0 && d.dot(&self.u).abs() <= self.half_u && d.dot(&self.v).abs() <= self.half_v)
+            .then_some(t)
+    }
+
+    fn distance(&self, p: &Vector3<f64>) -> f64 {
+        (p - self.center).dot(&self.normal()).abs()
+    }
+}
+
+/// Deterministic noise in [-1, 1] (SplitMix64).
+struct Noise(u64);
+impl Noise {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+}
+
+fn cast(dir: Vector3<f64>, scene: &[Patch]) -> Option<Vector3<f64>> {
+    let t = scene
+        .iter()
+        .filter_map(|p| p.hit(&dir))
+        .min_by(|a, b| a.total_cmp(b))?;
+    Some(dir * t)
+}
+
+fn point(p: Vector3<f64>, ring: u16, t_ns: i64) -> LidarPoint {
+    LidarPoint {
+        xyz: [p.x as f32, p.y as f32, p.z as f32],
+        intensity: 10.0,
+        t: Stamp(t_ns),
+        ring,
+    }
+}
+
+/// A spinning scan: rings at the given elevations (deg), azimuth `az0..az1` deg in `step` deg
+/// steps, optional uniform range noise of +-`noise` m.
+fn ring_scan(
+    scene: &[Patch],
+    elev_deg: &[f64],
+    az: (f64, f64, f64),
+    noise: f64,
+) -> Vec<LidarPoint> {
+    let mut rng = Noise(7);
+    let mut out = Vec::new();
+    let n = ((az.1 - az.0) / az.2).round() as usize;
+    for (ring, el) in elev_deg.iter().enumerate() {
+        let el = el.to_radians();
+        for k in 0..=n {
+            let a = (az.0 + az.2 * k as f64).to_radians();
+            let dir = Vector3::new(el.cos() * a.cos(), el.cos() * a.sin(), el.sin());
+            if let Some(p) = cast(dir, scene) {
+                let p = p + dir * (noise * rng.next());
+                out.push(point(p, ring as u16, k as i64 * 1000));
+            }
+        }
+    }
+    out
+}
+
+/// Concave corner at (4, 4): walls y = 4 (x <= 4) and x = 4 (y <= 4), 3 m high around z = 0.
+fn corner_scene() -> Vec<Patch> {
+    vec![
+        Patch::new([-1.0, 4.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], 5.0, 1.5),
+        Patch::new([4.0, -1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], 5.0, 1.5),
+    ]
+}
+
+fn dist_to_corner_line(p: &Vector3<f64>) -> f64 {
+    ((p.x - 4.0).powi(2) + (p.y - 4.0).powi(2)).sqrt()
+}
+
+fn spinning(points: &[LidarPoint]) -> FeatureSet {
+    extract_features(
+        SensorId(1),
+        LidarKind::Spinning,
+        points,
+        &FeatureParams::default(),
+    )
+}
+
+#[test]
+fn corner_gives_line_edges_at_the_corner_and_planes_on_the_faces() {
+    let scene = corner_scene();
+    for noise in [0.0, 0.01] {
+        let pts = ring_scan(&scene, &[-6.0, -2.0, 2.0, 6.0], (10.0, 80.0, 0.2), noise);
+        let f = spinning(&pts);
+        let lines: Vec<_> = f
+            .edges
+            .iter()
+            .filter(|e| e.label == FeatureLabel::Line)
+            .collect();
+        // one edge per ring, at the corner (4 cm at ~5.7 m range: < 3 beam steps)
+        assert_eq!(lines.len(), 4, "noise {noise}: {lines:?}");
+        for e in &lines {
+            assert!(
+                dist_to_corner_line(&e.xyz) < 0.04,
+                "noise {noise}: edge at {:?}",
+                e.xyz
+            );
+        }
+        assert_eq!(f.stats.breaks, 0, "noise {noise}");
+        // planes: many, on a face, not at the corner
+        assert!(
+            f.planes.len() > 600,
+            "noise {noise}: {} planes",
+            f.planes.len()
+        );
+        for p in &f.planes {
+            let d = scene
+                .iter()
+                .map(|s| s.distance(&p.xyz))
+                .fold(f64::INFINITY, f64::min);
+            assert!(d < 0.011, "plane point off its face by {d}");
+            assert!(
+                dist_to_corner_line(&p.xyz) > 0.1,
+                "plane point at the corner {:?}",
+                p.xyz
+            );
+        }
+        assert!(f.planes.iter().all(|p| p.sensor == SensorId(1)));
+    }
+}
+
+#[test]
+fn depth_jump_gives_a_break_on_the_near_side_only() {
+    // near board x = 3, |y| <= 1 in front of a far wall x = 8
+    let scene = vec![
+        Patch::new([3.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], 1.0, 1.0),
+        Patch::new([8.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], 10.0, 2.0),
+    ];
+    let pts = ring_scan(&scene, &[0.0], (-45.0, 45.0, 0.2), 0.0);
+    let f = spinning(&pts);
+    let breaks: Vec<_> = f
+        .edges
+        .iter()
+        .filter(|e| e.label == FeatureLabel::Break)
+        .collect();
+    assert_eq!(breaks.len(), 2, "{breaks:?}");
+    for b in &breaks {
+        assert!(
+            (b.xyz.x - 3.0).abs() < 1e-3,
+            "break not on the near board: {:?}",
+            b.xyz
+        );
+        assert!(
+            (b.xyz.y.abs() - 1.0).abs() < 0.02,
+            "break not at the board's end: {:?}",
+            b.xyz
+        );
+    }
+    assert!(
+        f.edges.iter().all(|e| e.xyz.x < 3.5),
+        "an edge on the far, occluded side"
+    );
+    assert_eq!(
+        f.stats.occluded_points,
+        2 * FeatureParams::default().spinning.occlusion_margin
+    );
+}
+
+#[test]
+fn grazing_plane_gives_no_edges_and_no_grazing_planes() {
+    // a long wall y = 1 seen from x in [0.5, 60]: incidence from 63 deg down to ~1 deg
+    let scene = vec![Patch::new(
+        [30.25, 1.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0],
+        29.75,
+        3.0,
+    )];
+    for noise in [0.0, 0.01] {
+        let pts = ring_scan(&scene, &[-3.0, 0.0, 3.0], (0.5, 80.0, 0.2), noise);
+        let f = spinning(&pts);
+        assert!(f.edges.is_empty(), "noise {noise}: {:?}", f.edges);
+        assert!(
+            f.stats.grazing_points > 50,
+            "noise {noise}: {}",
+            f.stats.grazing_points
+        );
+        for p in &f.planes {
+            // incidence angle between beam and wall >= 12 deg (15 deg bound minus window spread)
+            let sin_inc = (p.xyz.y / p.xyz.norm()).abs();
+            assert!(
+                sin_inc > 12f64.to_radians().sin(),
+                "grazing plane point {:?}",
+                p.xyz
+            );
+        }
+        assert!(f.planes.len() > 100, "noise {noise}: {}", f.planes.len());
+    }
+}
+
+#[test]
+fn out_of_range_and_non_finite_points_are_dropped() {
+    let scene = corner_scene();
+    let mut pts = ring_scan(&scene, &[0.0], (10.0, 80.0, 0.2), 0.0);
+    let n = pts.len();
+    pts.push(point(Vector3::new(f64::NAN, 0.0, 0.0), 0, 1));
+    pts.push(point(Vector3::new(0.1, 0.0, 0.0), 0, 2));
+    pts.push(point(Vector3::new(1e6, 0.0, 0.0), 0, 3));
+    let f = spinning(&pts);
+    assert_eq!(f.stats.input_points, n + 3);
+    assert_eq!(f.stats.valid_points, n);
+}
+
+/// A Livox-like trace: `lines` lasers each following a Lissajous-like rosette in angle space,
+/// sampled in time order; FOV about +-35 deg azimuth, +-12 deg elevation.
+fn livox_scan(scene: &[Patch], lines: u16, samples: usize) -> Vec<LidarPoint> {
+    let mut out = Vec::new();
+    for l in 0..lines {
+        let phase = l as f64 * 0.7;
+        for k in 0..samples {
+            let s = k as f64 / samples as f64;
+            let az = (35f64).to_radians() * (2.0 * std::f64::consts::PI * 7.0 * s + phase).sin();
+            let el = (12f64).to_radians()
+                * (2.0 * std::f64::consts::PI * 5.0 * s * 1.13 + 2.0 * phase).sin();
+            let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+            if let Some(p) = cast(dir, scene) {
+                out.push(point(p, l, k as i64 * 10_000));
+            }
+        }
+    }
+    out
+}
+
+fn solid(points: &[LidarPoint]) -> FeatureSet {
+    extract_features(
+        SensorId(0),
+        LidarKind::SolidState,
+        points,
+        &FeatureParams::default(),
+    )
+}
+
+#[test]
+fn solid_state_flat_wall_gives_planes_and_no_line_edges() {
+    let scene = vec![Patch::new(
+        [6.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        20.0,
+        20.0,
+    )];
+    let f = solid(&livox_scan(&scene, 6, 4000));
+    assert_eq!(f.stats.lines, 0, "pattern turn-arounds taken for edges");
+    assert!(f.planes.len() > 5000, "{} planes", f.planes.len());
+    assert!(f.planes.iter().all(|p| (p.xyz.x - 6.0).abs() < 1e-3));
+}
+
+#[test]
+fn solid_state_corner_gives_edges_at_the_corner() {
+    // a convex vertical corner at (5, 0) pointing at the sensor, faces at +-45 deg
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    let scene = vec![
+        Patch::new(
+            [5.0 + 3.0 * s, 3.0 * s, 0.0],
+            [s, s, 0.0],
+            [0.0, 0.0, 1.0],
+            3.0,
+            3.0,
+        ),
+        Patch::new(
+            [5.0 + 3.0 * s, -3.0 * s, 0.0],
+            [s, -s, 0.0],
+            [0.0, 0.0, 1.0],
+            3.0,
+            3.0,
+        ),
+    ];
+    let f = solid(&livox_scan(&scene, 6, 4000));
+    let lines: Vec<_> = f
+        .edges
+        .iter()
+        .filter(|e| e.label == FeatureLabel::Line)
+        .collect();
+    assert!(lines.len() >= 20, "only {} line edges", lines.len());
+    let near = lines.iter().filter(|e| e.xyz.y.abs() < 0.08).count();
+    assert!(
+        near * 10 >= lines.len() * 9,
+        "{near} of {} edges at the corner",
+        lines.len()
+    );
+    assert!(f.planes.len() > 3000, "{} planes", f.planes.len());
+}
+
+#[test]
+fn extraction_is_deterministic_across_thread_counts() {
+    let pts = ring_scan(
+        &corner_scene(),
+        &[-6.0, -2.0, 2.0, 6.0],
+        (10.0, 80.0, 0.2),
+        0.01,
+    );
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let a = one.install(|| spinning(&pts));
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let b = two.install(|| spinning(&pts));
+    assert_eq!(a, b);
+}

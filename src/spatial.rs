@@ -1,0 +1,213 @@
+//! Spatial helpers shared by feature extraction, merging and the local map: a k-nearest-neighbour
+//! index over 3D points and deterministic voxel downsampling.
+//!
+//! Determinism: the kd-tree is built from a slice in a fixed order and queried read-only, so the
+//! same inputs give the same neighbours; voxel downsampling sorts voxel keys before emitting, so
+//! hash-map iteration order never reaches results.
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use rustc_hash::FxHashMap;
+use std::num::NonZeroUsize;
+
+/// One neighbour: its index in the slice the index was built from and the squared distance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Neighbour {
+    pub index: usize,
+    pub dist2: f64,
+}
+
+/// Immutable kd-tree over 3D points (kiddo), rebuilt whenever the point set changes.
+pub struct KnnIndex {
+    tree: Option<ImmutableKdTree<f64, 3>>,
+    len: usize,
+}
+
+impl KnnIndex {
+    /// Builds the index; non-finite points must have been removed by the caller.
+    pub fn new(points: &[[f64; 3]]) -> KnnIndex {
+        let tree = if points.is_empty() {
+            None
+        } else {
+            ImmutableKdTree::new_from_slice(points).ok()
+        };
+        KnnIndex {
+            tree,
+            len: points.len(),
+        }
+    }
+
+    /// Number of indexed points.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Up to `k` nearest neighbours of `q`, nearest first, into `out` (cleared first).
+    pub fn nearest(&self, q: &[f64; 3], k: usize, out: &mut Vec<Neighbour>) {
+        out.clear();
+        let (Some(tree), Some(k)) = (&self.tree, NonZeroUsize::new(k)) else {
+            return;
+        };
+        let found = tree
+            .query(q)
+            .nearest_n::<SquaredEuclidean<f64>>(k)
+            .execute();
+        out.extend(found.into_iter().map(|n| Neighbour {
+            index: n.item as usize,
+            dist2: n.distance,
+        }));
+    }
+}
+
+/// Mean and scatter (covariance) eigen-decomposition of a small point set.
+#[derive(Clone, Copy, Debug)]
+pub struct Scatter {
+    pub centroid: Vector3<f64>,
+    /// Eigenvalues sorted descending: `lambda[0] >= lambda[1] >= lambda[2] >= 0`.
+    pub lambda: [f64; 3],
+    /// Unit eigenvectors matching `lambda` (column `i` belongs to `lambda[i]`).
+    pub axes: [Vector3<f64>; 3],
+}
+
+/// PCA of points: centroid, and eigenvalues/vectors of the covariance `1/n Σ (p-c)(p-c)ᵀ`.
+/// Returns `None` for fewer than 2 points.
+pub fn scatter<I>(points: I) -> Option<Scatter>
+where
+    I: IntoIterator<Item = Vector3<f64>> + Clone,
+{
+    let mut n = 0usize;
+    let mut sum = Vector3::zeros();
+    for p in points.clone() {
+        sum += p;
+        n += 1;
+    }
+    if n < 2 {
+        return None;
+    }
+    let c = sum / n as f64;
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = p - c;
+        cov += d * d.transpose();
+    }
+    cov /= n as f64;
+    Some(sorted_eigen(c, cov))
+}
+
+fn sorted_eigen(centroid: Vector3<f64>, cov: Matrix3<f64>) -> Scatter {
+    let eig = SymmetricEigen::new(cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let lambda = order.map(|i| eig.eigenvalues[i].max(0.0));
+    let axes = order.map(|i| eig.eigenvectors.column(i).into_owned());
+    Scatter {
+        centroid,
+        lambda,
+        axes,
+    }
+}
+
+/// Integer voxel key of a point for leaf size `leaf_m` (> 0).
+pub fn voxel_key(p: &Vector3<f64>, leaf_m: f64) -> [i64; 3] {
+    [
+        (p.x / leaf_m).floor() as i64,
+        (p.y / leaf_m).floor() as i64,
+        (p.z / leaf_m).floor() as i64,
+    ]
+}
+
+/// Voxel downsampling that keeps one *real* point per voxel: the one closest to the voxel's
+/// centroid (so its time, intensity and sensor id stay meaningful). Output is ordered by voxel
+/// key, hence independent of input permutations within a voxel's tie-breaking (ties go to the
+/// earlier input index). `leaf_m <= 0` returns the input unchanged.
+pub fn voxel_downsample<T: Clone>(
+    items: &[T],
+    leaf_m: f64,
+    pos: impl Fn(&T) -> Vector3<f64>,
+) -> Vec<T> {
+    if !(leaf_m > 0.0) {
+        return items.to_vec();
+    }
+    let mut voxels: FxHashMap<[i64; 3], (Vector3<f64>, Vec<usize>)> = FxHashMap::default();
+    for (i, it) in items.iter().enumerate() {
+        let p = pos(it);
+        let e = voxels
+            .entry(voxel_key(&p, leaf_m))
+            .or_insert_with(|| (Vector3::zeros(), Vec::new()));
+        e.0 += p;
+        e.1.push(i);
+    }
+    let mut keyed: Vec<([i64; 3], usize)> = voxels
+        .into_iter()
+        .map(|(key, (sum, members))| (key, closest_to_mean(items, &pos, sum, &members)))
+        .collect();
+    keyed.sort_unstable_by_key(|(key, _)| *key);
+    keyed
+        .into_iter()
+        .filter_map(|(_, i)| items.get(i).cloned())
+        .collect()
+}
+
+fn closest_to_mean<T>(
+    items: &[T],
+    pos: &impl Fn(&T) -> Vector3<f64>,
+    sum: Vector3<f64>,
+    members: &[usize],
+) -> usize {
+    let mean = sum / members.len().max(1) as f64;
+    let mut best = (f64::INFINITY, usize::MAX);
+    for &i in members {
+        if let Some(it) = items.get(i) {
+            let d = (pos(it) - mean).norm_squared();
+            if d < best.0 {
+                best = (d, i);
+            }
+        }
+    }
+    best.1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn knn_returns_nearest_first() {
+        let pts: Vec<[f64; 3]> = (0..100).map(|i| [i as f64, 0.0, 0.0]).collect();
+        let idx = KnnIndex::new(&pts);
+        let mut out = Vec::new();
+        idx.nearest(&[10.2, 0.0, 0.0], 3, &mut out);
+        let got: Vec<usize> = out.iter().map(|n| n.index).collect();
+        assert_eq!(got, vec![10, 11, 9]);
+        assert!((out[0].dist2 - 0.04).abs() < 1e-12);
+    }
+
+    #[test]
+    fn scatter_of_a_line_has_one_large_eigenvalue() {
+        let s = scatter((0..10).map(|i| Vector3::new(i as f64, 2.0 * i as f64, 0.0))).unwrap();
+        assert!(s.lambda[0] > 1.0 && s.lambda[1] < 1e-12);
+        let d = s.axes[0];
+        assert!((d.y / d.x - 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn voxel_downsample_keeps_one_point_per_voxel_sorted() {
+        let pts: Vec<Vector3<f64>> = (0..1000)
+            .map(|i| {
+                Vector3::new(
+                    (i % 10) as f64 * 0.1,
+                    (i / 10 % 10) as f64 * 0.1,
+                    (i / 100) as f64 * 0.1,
+                )
+            })
+            .collect();
+        let down = voxel_downsample(&pts, 0.5, |p| *p);
+        assert_eq!(down.len(), 8);
+        let again = voxel_downsample(&pts.iter().rev().cloned().collect::<Vec<_>>(), 0.5, |p| *p);
+        assert_eq!(down.len(), again.len());
+    }
+}
