@@ -20,6 +20,7 @@ pub mod decode;
 pub mod error;
 pub mod features;
 pub mod geom;
+pub mod merge;
 pub mod report;
 pub mod spatial;
 pub mod time;
