@@ -5,7 +5,8 @@
 //! is the latest point time of its k-th scan. Points of the other LiDARs (solid-state frames
 //! that start and end anywhere) are queued and split into the window their time falls in.
 //! Message stamps are never used to place a point in time (the anchor's defect, see
-//! `docs/ARCHITECTURE.md`). Without a spinning LiDAR, or while it is silent, windows of the
+//! `docs/ARCHITECTURE.md`). IMU samples pass through unshifted (see [`Synchronizer::push_imu`]).
+//! Without a spinning LiDAR, or while it is silent, windows of the
 //! nominal sweep period are synthesized so the other sensors keep the run alive.
 //!
 //! A window is emitted once the data watermark (the latest time seen on any sensor) has passed
@@ -79,7 +80,6 @@ impl Sweep {
 pub struct Synchronizer {
     params: SyncParams,
     offsets_ns: Vec<i64>,
-    imu_offset_ns: i64,
     names: Vec<String>,
     primary: Option<SensorId>,
     pending: Vec<Vec<LidarPoint>>,
@@ -103,7 +103,6 @@ impl Synchronizer {
                 .iter()
                 .map(|l| secs_to_ns(l.time_offset_s))
                 .collect(),
-            imu_offset_ns: rig.imu.as_ref().map_or(0, |i| secs_to_ns(i.time_offset_s)),
             names: rig.lidars.iter().map(|l| l.name.clone()).collect(),
             primary: rig
                 .lidars
@@ -172,9 +171,10 @@ impl Synchronizer {
         }
     }
 
-    /// Queues one IMU sample (stamps going backwards are dropped with a warning).
-    pub fn push_imu(&mut self, mut sample: ImuSample, reporter: &mut Reporter) {
-        sample.t = Stamp(sample.t.0.saturating_add(self.imu_offset_ns));
+    /// Queues one IMU sample (stamps going backwards are dropped with a warning). IMU stamps are
+    /// the reference clock; the IMU's own rig offset is applied where samples become
+    /// measurements (`imu::to_measurements`), not here.
+    pub fn push_imu(&mut self, sample: ImuSample, reporter: &mut Reporter) {
         if let Some(last) = self.imu.back().filter(|last| sample.t <= last.t) {
             reporter.warn(
                 "time_backwards",
