@@ -15,16 +15,24 @@
 //! - times are [`time::Stamp`] (i64 nanoseconds in the IMU clock) in every interface;
 //! - units are SI and carried in names where ambiguous (`max_range_m`, `time_offset_s`).
 
+pub mod bag;
 pub mod calib;
 pub mod config;
 pub mod decode;
 pub mod deskew;
 pub mod error;
+pub mod eval;
+pub mod features;
 pub mod geom;
 pub mod imu;
+pub mod io;
 pub mod keyframe;
+pub mod merge;
+pub mod output;
+pub mod registration;
 pub mod report;
 pub mod solver;
+pub mod spatial;
 pub mod sync;
 pub mod time;
 

@@ -410,10 +410,13 @@ fn measurements_are_scaled_once_and_bad_samples_skipped() {
         accel_raw: Vector3::new(f64::NAN, 0.0, 1.0),
         ..good
     };
-    let c = calib(AccelUnit::G);
-    let scale = accel_scale(c.accel_unit, c.gravity_m_s2, None).unwrap();
+    let c = ImuCalib {
+        time_offset_s: 0.01,
+        ..calib(AccelUnit::G)
+    };
+    let scale = accel_scale(c.accel_unit, c.gravity_m_s2, &[]).unwrap();
     let (m, skipped) = to_measurements(&[good, bad, good], &c, scale);
     assert_eq!((m.len(), skipped), (2, 1));
     assert_eq!(m[0].accel.0.z, 9.80665);
-    assert_eq!(m[0].t, Stamp(T0));
+    assert_eq!(m[0].t, Stamp(T0 + 10_000_000));
 }
