@@ -21,6 +21,7 @@ pub mod error;
 pub mod features;
 pub mod geom;
 pub mod merge;
+pub mod odometry;
 pub mod report;
 pub mod spatial;
 pub mod time;

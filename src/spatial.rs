@@ -129,7 +129,7 @@ pub fn voxel_downsample<T: Clone>(
     leaf_m: f64,
     pos: impl Fn(&T) -> Vector3<f64>,
 ) -> Vec<T> {
-    if !(leaf_m > 0.0) {
+    if leaf_m.is_nan() || leaf_m <= 0.0 {
         return items.to_vec();
     }
     let mut voxels: FxHashMap<[i64; 3], (Vector3<f64>, Vec<usize>)> = FxHashMap::default();

@@ -1,0 +1,393 @@
+//! Local map of recent keyframes' features in the world frame, with kd-tree correspondence
+//! search (`docs/anchors.md` 3.A.8-3.A.9, with the plane fit fixed).
+//!
+//! Layout: a bounded queue of keyframes (each a world-frame copy of a merged frame's edges and
+//! planes). On every insert the union of the kept keyframes is cropped to `max_distance_m`
+//! around the newest keyframe, voxel-downsampled (separate leaves for edges and planes) and two
+//! immutable kd-trees are rebuilt. Keyframes beyond `max_keyframes` or farther than
+//! `max_distance_m` from the newest are dropped, so far-away content leaves the map.
+//! (A rebuilt kd-tree was chosen over an incremental voxel hash: see `docs/benchmarks.md`,
+//! "Front end", for the measured build and query times.)
+//!
+//! Correspondences (query point already in the world frame):
+//! - edge: `edge_knn` nearest edge points, the farthest within `max_dist_m`; PCA of them must be
+//!   a line, `l1 > edge_line_ratio * l2`, with no point farther than `edge_max_deviation_m` from
+//!   it; the match is the centroid and the principal direction (paper eq. 11 uses two points on
+//!   that line).
+//! - plane: `plane_knn` nearest plane points, farthest within `max_dist_m`; PCA plane through the
+//!   centroid with the smallest-eigenvalue axis as normal, accepted when the points are spread in
+//!   two directions and none deviates from the plane by more than `plane_max_deviation_m`. This
+//!   replaces the anchor's `A n = -1` least squares (eq. 12's `1/||n||` form), which cannot
+//!   represent a plane through the origin.
+
+use crate::geom::Pose;
+use crate::merge::MergedFrame;
+use crate::spatial::{KnnIndex, Neighbour, scatter, voxel_downsample};
+use crate::time::Stamp;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// `[local_map]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LocalMapParams {
+    /// Keyframes kept (LiLi-OM `local_map_width` 40, MM-LOAM ring of 50 frames).
+    pub max_keyframes: usize,
+    /// Keyframes and points farther than this from the newest keyframe are dropped (m).
+    pub max_distance_m: f64,
+    pub edge_leaf_m: f64,
+    pub plane_leaf_m: f64,
+    pub edge_knn: usize,
+    pub plane_knn: usize,
+    /// Edge neighbours must form a line: `l1 > edge_line_ratio * l2`.
+    pub edge_line_ratio: f64,
+    /// Max distance of any edge neighbour from the fitted line (m); rejects L-shaped
+    /// neighbourhoods where two map edges meet, which pass the eigenvalue-ratio test.
+    pub edge_max_deviation_m: f64,
+    /// Max distance of any plane neighbour from the fitted plane (m).
+    pub plane_max_deviation_m: f64,
+    /// Plane neighbours must not be collinear: `l2 > plane_min_spread_ratio * l1`.
+    pub plane_min_spread_ratio: f64,
+}
+
+impl Default for LocalMapParams {
+    fn default() -> Self {
+        LocalMapParams {
+            max_keyframes: 30,
+            max_distance_m: 100.0,
+            edge_leaf_m: 0.2,
+            plane_leaf_m: 0.4,
+            edge_knn: 5,
+            plane_knn: 5,
+            edge_line_ratio: 3.0,
+            edge_max_deviation_m: 0.1,
+            plane_max_deviation_m: 0.1,
+            plane_min_spread_ratio: 0.01,
+        }
+    }
+}
+
+/// A line through `point` along unit `direction`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EdgeMatch {
+    pub point: Vector3<f64>,
+    pub direction: Vector3<f64>,
+}
+
+/// A plane through `centroid` with unit `normal`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlaneMatch {
+    pub centroid: Vector3<f64>,
+    pub normal: Vector3<f64>,
+}
+
+/// One keyframe's features in the world frame.
+#[derive(Clone, Debug)]
+struct MapKeyframe {
+    t: Stamp,
+    position: Vector3<f64>,
+    edges: Vec<Vector3<f64>>,
+    planes: Vec<Vector3<f64>>,
+}
+
+/// The local map (see module docs).
+pub struct LocalMap {
+    params: LocalMapParams,
+    keyframes: VecDeque<MapKeyframe>,
+    edges: Vec<[f64; 3]>,
+    planes: Vec<[f64; 3]>,
+    edge_index: KnnIndex,
+    plane_index: KnnIndex,
+}
+
+impl LocalMap {
+    pub fn new(params: &LocalMapParams) -> LocalMap {
+        LocalMap {
+            params: params.clone(),
+            keyframes: VecDeque::new(),
+            edges: Vec::new(),
+            planes: Vec::new(),
+            edge_index: KnnIndex::new(&[]),
+            plane_index: KnnIndex::new(&[]),
+        }
+    }
+
+    /// Adds a keyframe observed at `world_from_body`, drops old/far keyframes, rebuilds.
+    pub fn insert(&mut self, world_from_body: &Pose, frame: &MergedFrame) {
+        let to_world = |p: &crate::features::FeaturePoint| {
+            world_from_body.transform_point(&p.xyz.into()).coords
+        };
+        let position = world_from_body.translation.vector;
+        self.keyframes.push_back(MapKeyframe {
+            t: frame.t_ref,
+            position,
+            edges: frame.edges.iter().map(to_world).collect(),
+            planes: frame.planes.iter().map(to_world).collect(),
+        });
+        let max_d = self.params.max_distance_m;
+        self.keyframes
+            .retain(|k| (k.position - position).norm() <= max_d);
+        while self.keyframes.len() > self.params.max_keyframes.max(1) {
+            self.keyframes.pop_front();
+        }
+        self.rebuild(&position);
+    }
+
+    fn rebuild(&mut self, center: &Vector3<f64>) {
+        let max_d2 = self.params.max_distance_m.powi(2);
+        let gather = |pick: fn(&MapKeyframe) -> &Vec<Vector3<f64>>| -> Vec<Vector3<f64>> {
+            self.keyframes
+                .iter()
+                .flat_map(|k| pick(k).iter())
+                .filter(|p| (*p - center).norm_squared() <= max_d2)
+                .copied()
+                .collect()
+        };
+        let edges = voxel_downsample(&gather(|k| &k.edges), self.params.edge_leaf_m, |p| *p);
+        let planes = voxel_downsample(&gather(|k| &k.planes), self.params.plane_leaf_m, |p| *p);
+        self.edges = edges.iter().map(|p| [p.x, p.y, p.z]).collect();
+        self.planes = planes.iter().map(|p| [p.x, p.y, p.z]).collect();
+        self.edge_index = KnnIndex::new(&self.edges);
+        self.plane_index = KnnIndex::new(&self.planes);
+    }
+
+    pub fn num_keyframes(&self) -> usize {
+        self.keyframes.len()
+    }
+
+    /// Time of the newest keyframe.
+    pub fn newest_keyframe_time(&self) -> Option<Stamp> {
+        self.keyframes.back().map(|k| k.t)
+    }
+
+    pub fn num_edges(&self) -> usize {
+        self.edges.len()
+    }
+
+    pub fn num_planes(&self) -> usize {
+        self.planes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.edges.is_empty() && self.planes.is_empty()
+    }
+
+    /// World-frame map points (edges, planes), e.g. for output.
+    pub fn points(&self) -> (&[[f64; 3]], &[[f64; 3]]) {
+        (&self.edges, &self.planes)
+    }
+
+    /// Point-to-line correspondence for a world-frame edge point (see module docs).
+    pub fn edge_match(
+        &self,
+        p_w: &Vector3<f64>,
+        max_dist_m: f64,
+        scratch: &mut Vec<Neighbour>,
+    ) -> Option<EdgeMatch> {
+        let pts = neighbours(
+            &self.edge_index,
+            &self.edges,
+            p_w,
+            self.params.edge_knn,
+            max_dist_m,
+            scratch,
+        )?;
+        let s = scatter(pts.iter().copied())?;
+        if s.lambda[0] <= self.params.edge_line_ratio * s.lambda[1] {
+            return None;
+        }
+        let d = s.axes[0];
+        let max_dev = pts
+            .iter()
+            .map(|p| {
+                let v = p - s.centroid;
+                (v - d * v.dot(&d)).norm()
+            })
+            .fold(0.0, f64::max);
+        (max_dev <= self.params.edge_max_deviation_m).then_some(EdgeMatch {
+            point: s.centroid,
+            direction: d,
+        })
+    }
+
+    /// Point-to-plane correspondence for a world-frame plane point (see module docs).
+    pub fn plane_match(
+        &self,
+        p_w: &Vector3<f64>,
+        max_dist_m: f64,
+        scratch: &mut Vec<Neighbour>,
+    ) -> Option<PlaneMatch> {
+        let pts = neighbours(
+            &self.plane_index,
+            &self.planes,
+            p_w,
+            self.params.plane_knn,
+            max_dist_m,
+            scratch,
+        )?;
+        let s = scatter(pts.iter().copied())?;
+        if s.lambda[1] <= self.params.plane_min_spread_ratio * s.lambda[0] {
+            return None;
+        }
+        let normal = s.axes[2];
+        let max_dev = pts
+            .iter()
+            .map(|p| (p - s.centroid).dot(&normal).abs())
+            .fold(0.0, f64::max);
+        (max_dev <= self.params.plane_max_deviation_m).then_some(PlaneMatch {
+            centroid: s.centroid,
+            normal,
+        })
+    }
+}
+
+/// The `k` nearest points if there are `k` (at least 3) and the farthest is within `max_dist_m`.
+fn neighbours(
+    index: &KnnIndex,
+    pts: &[[f64; 3]],
+    q: &Vector3<f64>,
+    k: usize,
+    max_dist_m: f64,
+    scratch: &mut Vec<Neighbour>,
+) -> Option<Vec<Vector3<f64>>> {
+    let k = k.max(3);
+    index.nearest(&[q.x, q.y, q.z], k, scratch);
+    let last = scratch.last()?;
+    if scratch.len() < k || last.dist2 > max_dist_m * max_dist_m {
+        return None;
+    }
+    scratch
+        .iter()
+        .map(|n| pts.get(n.index).map(|a| Vector3::new(a[0], a[1], a[2])))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::SensorId;
+    use crate::features::{FeatureLabel, FeaturePoint};
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    fn fp(p: Vector3<f64>, label: FeatureLabel) -> FeaturePoint {
+        FeaturePoint {
+            xyz: p,
+            t: Stamp(0),
+            intensity: 0.0,
+            sensor: SensorId(0),
+            channel: 0,
+            label,
+        }
+    }
+
+    fn frame(edges: Vec<Vector3<f64>>, planes: Vec<Vector3<f64>>) -> MergedFrame {
+        MergedFrame {
+            t_ref: Stamp(0),
+            edges: edges
+                .into_iter()
+                .map(|p| fp(p, FeatureLabel::Line))
+                .collect(),
+            planes: planes
+                .into_iter()
+                .map(|p| fp(p, FeatureLabel::Plane))
+                .collect(),
+            per_sensor: Vec::new(),
+            bad_frames: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn plane_through_the_origin_is_fitted_exactly() {
+        // plane x + y + z = 0, sampled on a 0.25 m grid around the origin
+        let mut planes = Vec::new();
+        for i in -8..=8 {
+            for j in -8..=8 {
+                let (a, b) = (i as f64 * 0.25, j as f64 * 0.25);
+                planes.push(Vector3::new(a, b, -a - b));
+            }
+        }
+        let mut map = LocalMap::new(&LocalMapParams {
+            plane_leaf_m: 0.0,
+            ..Default::default()
+        });
+        map.insert(&Pose::identity(), &frame(Vec::new(), planes));
+        let mut s = Vec::new();
+        let m = map
+            .plane_match(&Vector3::new(0.1, 0.05, 0.02), 1.0, &mut s)
+            .unwrap();
+        let n = Vector3::new(1.0, 1.0, 1.0).normalize();
+        assert!(
+            m.normal.dot(&n).abs() > 1.0 - 1e-12,
+            "normal {:?}",
+            m.normal
+        );
+        assert!(m.centroid.dot(&n).abs() < 1e-12);
+        // too far from any map point: no match
+        assert!(
+            map.plane_match(&Vector3::new(10.0, 10.0, 10.0), 1.0, &mut s)
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn edge_match_needs_a_line_and_rejects_a_blob() {
+        let line: Vec<_> = (0..40)
+            .map(|i| Vector3::new(2.0, 1.0, i as f64 * 0.05))
+            .collect();
+        // a compact 3D blob around (10, 0, 0)
+        let blob: Vec<_> = (0..27)
+            .map(|i| {
+                Vector3::new(
+                    10.0 + (i % 3) as f64 * 0.1,
+                    (i / 3 % 3) as f64 * 0.1,
+                    (i / 9) as f64 * 0.1,
+                )
+            })
+            .collect();
+        let edges = line.into_iter().chain(blob).collect();
+        let mut map = LocalMap::new(&LocalMapParams {
+            edge_leaf_m: 0.0,
+            ..Default::default()
+        });
+        map.insert(&Pose::identity(), &frame(edges, Vec::new()));
+        let mut s = Vec::new();
+        let m = map
+            .edge_match(&Vector3::new(2.1, 1.0, 1.0), 1.0, &mut s)
+            .unwrap();
+        assert!(m.direction.z.abs() > 1.0 - 1e-12);
+        assert!((m.point.x - 2.0).abs() < 1e-12 && (m.point.y - 1.0).abs() < 1e-12);
+        assert!(
+            map.edge_match(&Vector3::new(10.1, 0.1, 0.1), 1.0, &mut s)
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn keyframes_are_transformed_and_far_ones_are_dropped() {
+        let params = LocalMapParams {
+            max_distance_m: 80.0,
+            max_keyframes: 100,
+            ..Default::default()
+        };
+        let mut map = LocalMap::new(&params);
+        let planes: Vec<_> = (0..100)
+            .map(|i| Vector3::new((i % 10) as f64, (i / 10) as f64, -1.0))
+            .collect();
+        for k in 0..6 {
+            let pose = Pose::from_parts(
+                Translation3::new(30.0 * k as f64, 0.0, 0.0),
+                UnitQuaternion::identity(),
+            );
+            map.insert(&pose, &frame(Vec::new(), planes.clone()));
+        }
+        // keyframes at 150, 120, 90 (60 m would be 90 m away: dropped)
+        assert_eq!(map.num_keyframes(), 3);
+        let (_, pts) = map.points();
+        assert!(
+            pts.iter()
+                .all(|p| p[0] >= 90.0 - 1e-9 && p[0] <= 159.0 + 1e-9)
+        );
+        assert!(pts.iter().all(|p| (p[2] + 1.0).abs() < 1e-12));
+    }
+}

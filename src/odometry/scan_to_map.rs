@@ -1,0 +1,425 @@
+//! Single-pose scan-to-map registration: Gauss-Newton on `world_from_body` with point-to-edge
+//! (paper eq. 11) and point-to-plane (eq. 12, in centroid + normal form) residuals against a
+//! [`LocalMap`], a robust kernel (IRLS), correspondences re-found every iteration with a
+//! shrinking search distance (the anchor's 5 -> 3.2 -> 1 m schedule, `docs/anchors.md` 3.A.8),
+//! and degeneracy handling by solution remapping (Zhang et al., ICRA 2016).
+//!
+//! Perturbation: `R <- R Exp(dtheta)`, `t <- t + R dt` with the tangent `[dtheta; dt]`, so for a
+//! body point `p` mapped to `p_w = R p + t`: `d p_w / d dtheta = -R [p]x`, `d p_w / d dt = R`.
+//!
+//! Degeneracy: the 6x6 Gauss-Newton Hessian `H = sum w J^T J` is scaled so rotation is in metres
+//! at the frame's RMS range `L` (`H' = S^-1 H S^-1`, `S = diag(L, L, L, 1, 1, 1)`) and divided
+//! by the total weight, making its eigenvalues the fraction of unit-residual information per
+//! direction (0.1-0.3 in a box room; along a featureless corridor's axis about 1e-4, and about
+//! 5e-3 for the roll about that axis, whose lever arm is only the corridor's half-width against
+//! an RMS range of ~9 m: the default threshold 0.002 separates the two).
+//! Directions with eigenvalue below `degenerate_eigenvalue` get no update: the step is the
+//! pseudo-inverse solution restricted to the well-constrained eigenvectors, so the pose keeps
+//! the prediction along degenerate directions. The frame is then reported `degenerate`.
+//!
+//! Determinism: correspondence search and accumulation run in fixed chunks of `chunk_size`
+//! points in parallel; chunk results are collected in order and summed sequentially.
+
+use super::local_map::LocalMap;
+use crate::geom::Pose;
+use crate::geom::lie::{exp_so3, hat};
+use crate::merge::MergedFrame;
+use crate::spatial::Neighbour;
+use nalgebra::{Matrix3, Matrix6, SymmetricEigen, Translation3, Vector3, Vector6};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Robust kernel applied to each residual's norm.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RobustKernel {
+    Huber,
+    Cauchy,
+}
+
+/// `[scan_to_map]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScanToMapParams {
+    pub max_iterations: usize,
+    /// Correspondence search distance of the first iteration (m).
+    pub max_corr_dist_start_m: f64,
+    /// Final (smallest) correspondence search distance (m).
+    pub max_corr_dist_end_m: f64,
+    /// Factor applied to the search distance after each iteration.
+    pub corr_dist_shrink: f64,
+    pub kernel: RobustKernel,
+    /// Robust kernel scale (m).
+    pub kernel_scale_m: f64,
+    /// Converged when the rotation step is below this (rad) ...
+    pub converge_rotation_rad: f64,
+    /// ... and the translation step below this (m), at the final search distance.
+    pub converge_translation_m: f64,
+    /// Fewer matched residuals than this: keep the prediction.
+    pub min_matches: usize,
+    /// Normalized Hessian eigenvalue below which a direction is degenerate (see module docs).
+    pub degenerate_eigenvalue: f64,
+    /// Adaptive outlier gate: from the second iteration on, residuals larger than
+    /// `gate_sigmas` robust standard deviations (1.4826 x median of the previous iteration's
+    /// matched residuals) get no weight. Removes wrong matches near map corners, where a few
+    /// neighbours from two faces fit a tilted plane within `plane_max_deviation_m`.
+    pub gate_sigmas: f64,
+    /// The gate never goes below this (m).
+    pub gate_min_m: f64,
+    /// Weight of edge residuals relative to plane residuals.
+    pub edge_weight: f64,
+    /// Points per parallel chunk (fixed, so results do not depend on the thread count).
+    pub chunk_size: usize,
+}
+
+impl Default for ScanToMapParams {
+    fn default() -> Self {
+        ScanToMapParams {
+            max_iterations: 30,
+            max_corr_dist_start_m: 5.0,
+            max_corr_dist_end_m: 1.0,
+            corr_dist_shrink: 0.6,
+            kernel: RobustKernel::Huber,
+            kernel_scale_m: 0.1,
+            converge_rotation_rad: 1e-6,
+            converge_translation_m: 1e-5,
+            min_matches: 30,
+            degenerate_eigenvalue: 0.002,
+            gate_sigmas: 3.0,
+            gate_min_m: 0.01,
+            edge_weight: 1.0,
+            chunk_size: 512,
+        }
+    }
+}
+
+/// Outcome of one scan-to-map solve.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScanToMapResult {
+    pub world_from_body: Pose,
+    pub iterations: usize,
+    /// The step fell below the convergence bounds (false: iteration cap or too few matches).
+    pub converged: bool,
+    /// Matches at the final pose (within the outlier gate).
+    pub num_edge_matches: usize,
+    pub num_plane_matches: usize,
+    /// Matches rejected by the outlier gate at the final pose.
+    pub num_gated: usize,
+    /// The final outlier gate (m).
+    pub gate_m: f64,
+    /// RMS of the inlier (unweighted) residual distances at the final pose (m).
+    pub rmse_m: f64,
+    /// Some direction had a normalized Hessian eigenvalue below `degenerate_eigenvalue`.
+    pub degenerate: bool,
+    /// Smallest normalized eigenvalue (see module docs); 0 when nothing matched.
+    pub min_eigenvalue: f64,
+    /// Number of degenerate directions (0..=6).
+    pub degenerate_directions: usize,
+    /// Gauss-Newton Hessian `sum w J^T J` at the final pose, tangent `[dtheta; dt]`.
+    pub hessian: Matrix6<f64>,
+}
+
+/// Sums of one linearization, and the matched residual norms (for the next gate).
+#[derive(Clone, Debug)]
+struct Normal {
+    h: Matrix6<f64>,
+    g: Vector6<f64>,
+    weight: f64,
+    sq_sum: f64,
+    edges: usize,
+    planes: usize,
+    gated: usize,
+    dists: Vec<f64>,
+}
+
+impl Normal {
+    fn zero() -> Normal {
+        Normal {
+            h: Matrix6::zeros(),
+            g: Vector6::zeros(),
+            weight: 0.0,
+            sq_sum: 0.0,
+            edges: 0,
+            planes: 0,
+            gated: 0,
+            dists: Vec::new(),
+        }
+    }
+
+    fn add(mut self, o: &Normal) -> Normal {
+        self.gated += o.gated;
+        self.dists.extend_from_slice(&o.dists);
+        self.h += o.h;
+        self.g += o.g;
+        self.weight += o.weight;
+        self.sq_sum += o.sq_sum;
+        self.edges += o.edges;
+        self.planes += o.planes;
+        self
+    }
+
+    fn matches(&self) -> usize {
+        self.edges + self.planes
+    }
+
+    /// The gate for the next iteration: `gate_sigmas` robust sigmas of these residuals.
+    fn next_gate(&mut self, params: &ScanToMapParams) -> f64 {
+        if self.dists.is_empty() {
+            return f64::INFINITY;
+        }
+        self.dists.sort_unstable_by(f64::total_cmp);
+        let median = self.dists.get(self.dists.len() / 2).copied().unwrap_or(0.0);
+        (params.gate_sigmas * 1.4826 * median).max(params.gate_min_m)
+    }
+}
+
+/// Solves the body pose of `frame` against `map`, starting from `prediction` (see module docs).
+pub fn scan_to_map(
+    frame: &MergedFrame,
+    map: &LocalMap,
+    prediction: &Pose,
+    params: &ScanToMapParams,
+) -> ScanToMapResult {
+    let scale = rms_range(frame);
+    let mut pose = *prediction;
+    let mut max_d = params.max_corr_dist_start_m.max(params.max_corr_dist_end_m);
+    let (mut iterations, mut converged, mut gate) = (0, false, f64::INFINITY);
+    while iterations < params.max_iterations {
+        let mut ne = linearize(frame, map, &pose, max_d, gate, params);
+        if ne.matches() < params.min_matches.max(6) {
+            break;
+        }
+        iterations += 1;
+        gate = ne.next_gate(params);
+        let (delta, _, _) = remapped_step(&ne, scale, params.degenerate_eigenvalue);
+        pose = retract(&pose, &delta);
+        let at_end = max_d <= params.max_corr_dist_end_m;
+        let small = delta.fixed_rows::<3>(0).norm() < params.converge_rotation_rad
+            && delta.fixed_rows::<3>(3).norm() < params.converge_translation_m;
+        if at_end && small {
+            converged = true;
+            break;
+        }
+        max_d = (max_d * params.corr_dist_shrink).max(params.max_corr_dist_end_m);
+    }
+    let solve = Solve {
+        pose,
+        iterations,
+        converged,
+        gate,
+    };
+    finish(frame, map, solve, scale, params)
+}
+
+/// State at the end of the iterations.
+struct Solve {
+    pose: Pose,
+    iterations: usize,
+    converged: bool,
+    gate: f64,
+}
+
+fn finish(
+    frame: &MergedFrame,
+    map: &LocalMap,
+    solve: Solve,
+    scale: f64,
+    params: &ScanToMapParams,
+) -> ScanToMapResult {
+    let Solve {
+        pose,
+        iterations,
+        converged,
+        gate,
+    } = solve;
+    let ne = linearize(frame, map, &pose, params.max_corr_dist_end_m, gate, params);
+    let (_, min_eig, n_degenerate) = remapped_step(&ne, scale, params.degenerate_eigenvalue);
+    let n = ne.matches();
+    ScanToMapResult {
+        world_from_body: pose,
+        iterations,
+        converged,
+        num_edge_matches: ne.edges,
+        num_plane_matches: ne.planes,
+        num_gated: ne.gated,
+        gate_m: gate,
+        rmse_m: if n > 0 {
+            (ne.sq_sum / n as f64).sqrt()
+        } else {
+            0.0
+        },
+        degenerate: n_degenerate > 0,
+        min_eigenvalue: min_eig,
+        degenerate_directions: n_degenerate,
+        hessian: ne.h,
+    }
+}
+
+/// `R <- R Exp(dtheta)`, `t <- t + R dt`.
+fn retract(pose: &Pose, delta: &Vector6<f64>) -> Pose {
+    let dtheta = delta.fixed_rows::<3>(0).into_owned();
+    let dt = delta.fixed_rows::<3>(3).into_owned();
+    let rotation = pose.rotation * exp_so3(&dtheta);
+    let t = pose.translation.vector + pose.rotation * dt;
+    Pose::from_parts(Translation3::from(t), rotation)
+}
+
+/// RMS body-frame range of the frame's points (rotation scale `L`), at least 1 m.
+fn rms_range(frame: &MergedFrame) -> f64 {
+    let pts = frame.edges.iter().chain(&frame.planes);
+    let n = frame.edges.len() + frame.planes.len();
+    if n == 0 {
+        return 1.0;
+    }
+    (pts.map(|p| p.xyz.norm_squared()).sum::<f64>() / n as f64)
+        .sqrt()
+        .max(1.0)
+}
+
+/// The Gauss-Newton step restricted to well-constrained directions, the smallest normalized
+/// eigenvalue and the number of degenerate directions.
+fn remapped_step(ne: &Normal, scale: f64, threshold: f64) -> (Vector6<f64>, f64, usize) {
+    if ne.weight <= 0.0 {
+        return (Vector6::zeros(), 0.0, 6);
+    }
+    let s_inv = Vector6::new(1.0 / scale, 1.0 / scale, 1.0 / scale, 1.0, 1.0, 1.0);
+    let hs = Matrix6::from_fn(|i, j| ne.h[(i, j)] * s_inv[i] * s_inv[j] / ne.weight);
+    let gs = ne.g.component_mul(&s_inv) / ne.weight;
+    let eig = SymmetricEigen::new(hs);
+    let mut step = Vector6::zeros();
+    let mut degenerate = 0;
+    for (k, &lambda) in eig.eigenvalues.iter().enumerate() {
+        if lambda < threshold {
+            degenerate += 1;
+            continue;
+        }
+        let v = eig.eigenvectors.column(k);
+        step -= v * (v.dot(&gs) / lambda);
+    }
+    let min_eig = eig
+        .eigenvalues
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    (step.component_mul(&s_inv), min_eig.max(0.0), degenerate)
+}
+
+/// Correspondences and normal equations at `pose`, in fixed chunks, summed in order.
+fn linearize(
+    frame: &MergedFrame,
+    map: &LocalMap,
+    pose: &Pose,
+    max_d: f64,
+    gate: f64,
+    params: &ScanToMapParams,
+) -> Normal {
+    let chunk = params.chunk_size.max(1);
+    let edge_parts: Vec<Normal> = frame
+        .edges
+        .par_chunks(chunk)
+        .map(|c| {
+            let term = |q: &Vector3<f64>, s: &mut Vec<Neighbour>| edge_term(map, q, max_d, s);
+            accumulate(c.iter().map(|p| p.xyz), pose, term, gate, params, true)
+        })
+        .collect();
+    let plane_parts: Vec<Normal> = frame
+        .planes
+        .par_chunks(chunk)
+        .map(|c| {
+            let term = |q: &Vector3<f64>, s: &mut Vec<Neighbour>| plane_term(map, q, max_d, s);
+            accumulate(c.iter().map(|p| p.xyz), pose, term, gate, params, false)
+        })
+        .collect();
+    edge_parts
+        .iter()
+        .chain(&plane_parts)
+        .fold(Normal::zero(), |acc, n| acc.add(n))
+}
+
+/// A residual in a common form: `r = A (p_w - c)` with `A` a projector (edge: `I - d d^T`,
+/// 3 rows used) or a normal (plane: `n^T`, as a 3x3 with one non-zero row).
+struct Term {
+    a: Matrix3<f64>,
+    c: Vector3<f64>,
+}
+
+fn edge_term(
+    map: &LocalMap,
+    p_w: &Vector3<f64>,
+    max_d: f64,
+    s: &mut Vec<Neighbour>,
+) -> Option<Term> {
+    let m = map.edge_match(p_w, max_d, s)?;
+    let d = m.direction;
+    Some(Term {
+        a: Matrix3::identity() - d * d.transpose(),
+        c: m.point,
+    })
+}
+
+fn plane_term(
+    map: &LocalMap,
+    p_w: &Vector3<f64>,
+    max_d: f64,
+    s: &mut Vec<Neighbour>,
+) -> Option<Term> {
+    let m = map.plane_match(p_w, max_d, s)?;
+    let mut a = Matrix3::zeros();
+    a.set_row(0, &m.normal.transpose());
+    Some(Term { a, c: m.centroid })
+}
+
+fn accumulate(
+    points: impl Iterator<Item = Vector3<f64>>,
+    pose: &Pose,
+    term: impl Fn(&Vector3<f64>, &mut Vec<Neighbour>) -> Option<Term>,
+    gate: f64,
+    params: &ScanToMapParams,
+    is_edge: bool,
+) -> Normal {
+    let mut ne = Normal::zero();
+    let mut scratch = Vec::new();
+    let rot = pose.rotation.to_rotation_matrix().into_inner();
+    let base_w = if is_edge { params.edge_weight } else { 1.0 };
+    for p in points {
+        let p_w = pose.transform_point(&p.into()).coords;
+        let Some(t) = term(&p_w, &mut scratch) else {
+            continue;
+        };
+        let r = t.a * (p_w - t.c);
+        let dist = r.norm();
+        ne.dists.push(dist);
+        if dist > gate {
+            ne.gated += 1;
+            continue;
+        }
+        let w = base_w * kernel_weight(params.kernel, params.kernel_scale_m, dist);
+        // J = A [-R [p]x, R]
+        let mut j = nalgebra::Matrix3x6::zeros();
+        j.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(-t.a * rot * hat(&p)));
+        j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(t.a * rot));
+        ne.h += w * j.transpose() * j;
+        ne.g += w * j.transpose() * r;
+        ne.weight += w;
+        ne.sq_sum += dist * dist;
+        if is_edge {
+            ne.edges += 1;
+        } else {
+            ne.planes += 1;
+        }
+    }
+    ne
+}
+
+/// IRLS weight of a residual with norm `r`.
+fn kernel_weight(kernel: RobustKernel, scale: f64, r: f64) -> f64 {
+    match kernel {
+        RobustKernel::Huber if r > scale => scale / r,
+        RobustKernel::Huber => 1.0,
+        RobustKernel::Cauchy => 1.0 / (1.0 + (r / scale).powi(2)),
+    }
+}
+
+#[cfg(test)]
+mod tests;
