@@ -38,6 +38,8 @@
 //! nearest points of the whole sweep (LiLi-OM's block idea without its fixed 6-line grid):
 //! `l3 < knn_plane_ratio * l2`. Line-edge candidates must also be non-planar in 3D
 //! (`l3 > knn_edge_min_ratio * l2`), which removes bends caused by the pattern on flat walls.
+//! The 3D search is the expensive step, so plane candidates are tested spread evenly over each
+//! sector only until its cap is reached.
 //!
 //! # Output
 //! [`FeatureSet`] with edges and planes in the sensor frame, ordered by channel then time.
@@ -203,7 +205,7 @@ impl Default for SolidStateParams {
             occlusion_margin: 3,
             sectors: 40,
             max_edges_per_sector: 10,
-            max_planes_per_sector: 100,
+            max_planes_per_sector: 20,
             knn: 8,
             knn_max_dist_m: 0.5,
             knn_plane_ratio: 0.05,
@@ -276,7 +278,7 @@ pub fn extract_features(
         .map(|(_, pts)| channel::analyze(pts, &cfg))
         .collect();
     if kind == LidarKind::SolidState {
-        confirm_with_knn(&channels, &mut evals, &params.solid_state);
+        confirm_with_knn(&channels, &mut evals, &params.solid_state, &cfg);
     }
     assemble(sensor, points, &channels, &evals, &cfg)
 }
@@ -306,47 +308,87 @@ fn confirm_with_knn(
     channels: &[(u16, Vec<ChannelPt>)],
     evals: &mut [Vec<PointEval>],
     params: &SolidStateParams,
+    cfg: &ChannelConfig,
 ) {
     let all: Vec<[f64; 3]> = channels
         .iter()
         .flat_map(|(_, pts)| pts.iter().map(|c| [c.p.x, c.p.y, c.p.z]))
         .collect();
     let index = KnnIndex::new(&all);
+    let knn = Knn {
+        index: &index,
+        all: &all,
+        params,
+    };
     channels
         .par_iter()
         .zip(evals.par_iter_mut())
-        .for_each(|((_, pts), ev)| {
-            let mut nb = Vec::new();
-            for (c, e) in pts.iter().zip(ev.iter_mut()) {
-                knn_decide(c, e, &index, &all, params, &mut nb);
-            }
-        });
+        .for_each(|((_, pts), ev)| knn.channel(pts, ev, cfg));
 }
 
-fn knn_decide(
-    c: &ChannelPt,
-    e: &mut PointEval,
-    index: &KnnIndex,
-    all: &[[f64; 3]],
-    params: &SolidStateParams,
-    nb: &mut Vec<Neighbour>,
-) {
-    let wants_plane = e.usable && e.label.is_none();
-    let is_line = e.label == Some(FeatureLabel::Line);
-    if !wants_plane && !is_line {
-        return;
-    }
-    let Some(ratio) = knn_flatness(c, index, all, params, nb) else {
-        e.plane_score = None;
-        if is_line {
-            e.label = None;
+/// The sweep-wide 3D neighbourhood used by the solid-state tests.
+struct Knn<'a> {
+    index: &'a KnnIndex,
+    all: &'a [[f64; 3]],
+    params: &'a SolidStateParams,
+}
+
+impl Knn<'_> {
+    fn channel(&self, pts: &[ChannelPt], ev: &mut [PointEval], cfg: &ChannelConfig) {
+        let mut nb = Vec::new();
+        for (c, e) in pts.iter().zip(ev.iter_mut()) {
+            e.plane_score = None;
+            if e.label == Some(FeatureLabel::Line)
+                && self
+                    .flatness(c, &mut nb)
+                    .is_none_or(|r| r <= self.params.knn_edge_min_ratio)
+            {
+                e.label = None;
+            }
         }
-        return;
-    };
-    if is_line && ratio <= params.knn_edge_min_ratio {
-        e.label = None;
+        let n = pts.len();
+        for s in 0..cfg.sectors {
+            let (lo, hi) = (n * s / cfg.sectors, n * (s + 1) / cfg.sectors);
+            self.sector_planes(pts, ev, lo, hi, cfg.max_planes_per_sector, &mut nb);
+        }
     }
-    e.plane_score = (wants_plane && ratio < params.knn_plane_ratio).then_some(ratio);
+
+    /// Tests plane candidates spread evenly over the sector until `cap` are accepted, so the
+    /// 3D neighbourhood search (the expensive part) runs about `2 * cap` times per sector.
+    fn sector_planes(
+        &self,
+        pts: &[ChannelPt],
+        ev: &mut [PointEval],
+        lo: usize,
+        hi: usize,
+        cap: usize,
+        nb: &mut Vec<Neighbour>,
+    ) {
+        let cands: Vec<usize> = (lo..hi)
+            .filter(|&i| ev.get(i).is_some_and(|e| e.usable && e.label.is_none()))
+            .collect();
+        let step = (cands.len() / (2 * cap).max(1)).max(1);
+        let mut accepted = 0;
+        for &i in cands.iter().step_by(step) {
+            if accepted >= cap {
+                break;
+            }
+            let (Some(c), Some(e)) = (pts.get(i), ev.get_mut(i)) else {
+                continue;
+            };
+            if let Some(r) = self
+                .flatness(c, nb)
+                .filter(|&r| r < self.params.knn_plane_ratio)
+            {
+                e.plane_score = Some(r);
+                accepted += 1;
+            }
+        }
+    }
+
+    fn flatness(&self, c: &ChannelPt, nb: &mut Vec<Neighbour>) -> Option<f64> {
+        knn_flatness(c, self.index, self.all, self.params, nb)
+    }
 }
 
 /// `l3 / l2` of the point's 3D neighbourhood, `None` if too few neighbours are close enough.
