@@ -1,11 +1,16 @@
 //! Feature extraction on realistic sweep sizes: VLP-16 (~28k points) and Livox Horizon
 //! (~24k points) in a synthetic hall. `cargo bench --bench features`.
 
+#[path = "../tests/synthetic_scene/mod.rs"]
 mod common;
 
 use mmslam::calib::{LidarKind, SensorId};
 use mmslam::features::{FeatureParams, extract_features};
 use nalgebra::Vector3;
+
+fn at(x: f64, y: f64) -> mmslam::geom::Pose {
+    mmslam::geom::Pose::translation(x, y, 0.0)
+}
 
 fn main() {
     divan::main();
@@ -13,7 +18,7 @@ fn main() {
 
 #[divan::bench]
 fn vlp16_sweep(bencher: divan::Bencher) {
-    let pts = common::vlp16(&common::hall(), Vector3::new(1.0, -3.0, 0.0));
+    let pts = common::vlp16(&common::hall(), &at(1.0, -3.0));
     let params = FeatureParams::default();
     bencher.bench(|| {
         extract_features(
@@ -27,7 +32,7 @@ fn vlp16_sweep(bencher: divan::Bencher) {
 
 #[divan::bench]
 fn livox_sweep(bencher: divan::Bencher) {
-    let pts = common::livox(&common::hall(), Vector3::new(1.0, -3.0, 0.0));
+    let pts = common::livox(&common::hall(), &at(1.0, -3.0));
     let params = FeatureParams::default();
     bencher.bench(|| {
         extract_features(

@@ -5,6 +5,7 @@
 //! Also compares the kd-tree the local map uses against a voxel hash (bounded points per voxel,
 //! 27-cell search) written here only for the measurement.
 
+#[path = "../tests/synthetic_scene/mod.rs"]
 mod common;
 
 use mmslam::calib::{LidarKind, Rig, SensorId};
@@ -17,6 +18,10 @@ use mmslam::spatial::{KnnIndex, Neighbour};
 use mmslam::time::Stamp;
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use rustc_hash::FxHashMap;
+
+fn at(x: f64, y: f64) -> mmslam::geom::Pose {
+    mmslam::geom::Pose::translation(x, y, 0.0)
+}
 
 fn main() {
     divan::main();
@@ -76,7 +81,7 @@ fn big_map_frame() -> MergedFrame {
 }
 
 /// Raw VLP-16 and Livox sweeps at the sensor origin (both LiDARs at the body origin).
-fn sweeps(origin: Vector3<f64>) -> (Vec<LidarPoint>, Vec<LidarPoint>) {
+fn sweeps(origin: &Pose) -> (Vec<LidarPoint>, Vec<LidarPoint>) {
     let scene = common::hall();
     (common::vlp16(&scene, origin), common::livox(&scene, origin))
 }
@@ -109,11 +114,9 @@ fn local_map_insert_200k(bencher: divan::Bencher) {
 fn scan_to_map_vlp16_livox_200k_map(bencher: divan::Bencher) {
     let mut map = LocalMap::new(&map_params());
     map.insert(&Pose::identity(), &big_map_frame());
-    let origin = Vector3::new(1.0, -3.0, 0.0);
-    let (velo, livox) = sweeps(origin);
+    let truth = at(1.0, -3.0);
+    let (velo, livox) = sweeps(&truth);
     let frame = merge_sweeps(&velo, &livox, &rig());
-    // scan points are relative to the sensor at `origin`: truth = translation(origin)
-    let truth = Pose::from_parts(Translation3::from(origin), UnitQuaternion::identity());
     let prediction = truth
         * Pose::from_parts(
             Translation3::new(0.15, -0.1, 0.05),
@@ -141,7 +144,7 @@ fn scan_to_map_vlp16_livox_200k_map(bencher: divan::Bencher) {
 
 #[divan::bench(sample_count = 10)]
 fn features_and_merge_vlp16_livox(bencher: divan::Bencher) {
-    let (velo, livox) = sweeps(Vector3::new(1.0, -3.0, 0.0));
+    let (velo, livox) = sweeps(&at(1.0, -3.0));
     let rig = rig();
     bencher.bench(|| {
         merge_sweeps(divan::black_box(&velo), &livox, &rig)

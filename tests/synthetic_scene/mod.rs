@@ -1,8 +1,11 @@
-//! Synthetic scenes for the front-end benchmarks: rays cast from a sensor against finite planar
-//! patches (a hall with pillars and boxes), VLP-16-like and Livox-like scan patterns.
+//! Synthetic scenes for front-end tests and benchmarks: rays cast from a sensor against finite
+//! planar patches (a hall with pillars and boxes), VLP-16-like and Livox-like scan patterns.
+//! Points are returned in the sensor frame of `world_from_sensor`. Used by `tests/front_end.rs`
+//! and (via `#[path]`) by `benches/`.
 #![allow(dead_code)]
 
 use mmslam::decode::LidarPoint;
+use mmslam::geom::Pose;
 use mmslam::time::Stamp;
 use nalgebra::Vector3;
 
@@ -78,12 +81,19 @@ pub fn hall() -> Vec<Patch> {
     s
 }
 
-pub fn cast(scene: &[Patch], origin: &Vector3<f64>, dir: &Vector3<f64>) -> Option<Vector3<f64>> {
+/// The sensor-frame point hit by the sensor-frame ray `dir_s`, if any.
+pub fn cast(
+    scene: &[Patch],
+    world_from_sensor: &Pose,
+    dir_s: &Vector3<f64>,
+) -> Option<Vector3<f64>> {
+    let origin = world_from_sensor.translation.vector;
+    let dir_w = world_from_sensor.rotation * dir_s;
     let t = scene
         .iter()
-        .filter_map(|p| p.hit(origin, dir))
+        .filter_map(|p| p.hit(&origin, &dir_w))
         .min_by(|a, b| a.total_cmp(b))?;
-    Some(dir * t)
+    Some(dir_s * t)
 }
 
 fn lidar_point(p: Vector3<f64>, ring: u16, t_ns: i64) -> LidarPoint {
@@ -96,14 +106,14 @@ fn lidar_point(p: Vector3<f64>, ring: u16, t_ns: i64) -> LidarPoint {
 }
 
 /// VLP-16: 16 rings from -15 to +15 deg, 1800 azimuth steps (0.2 deg): 28 800 rays.
-pub fn vlp16(scene: &[Patch], origin: Vector3<f64>) -> Vec<LidarPoint> {
+pub fn vlp16(scene: &[Patch], world_from_sensor: &Pose) -> Vec<LidarPoint> {
     let mut out = Vec::with_capacity(28_800);
     for k in 0..1800 {
         let az = (k as f64 * 0.2).to_radians();
         for ring in 0..16u16 {
             let el = (-15.0 + 2.0 * ring as f64).to_radians();
             let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
-            if let Some(p) = cast(scene, &origin, &dir) {
+            if let Some(p) = cast(scene, world_from_sensor, &dir) {
                 out.push(lidar_point(p, ring, k as i64 * 55_555));
             }
         }
@@ -113,7 +123,7 @@ pub fn vlp16(scene: &[Patch], origin: Vector3<f64>) -> Vec<LidarPoint> {
 
 /// Livox-Horizon-like: 6 lines, 4000 samples each (24 000 rays) on a rosette-like trace over
 /// +-40 deg azimuth and +-12 deg elevation.
-pub fn livox(scene: &[Patch], origin: Vector3<f64>) -> Vec<LidarPoint> {
+pub fn livox(scene: &[Patch], world_from_sensor: &Pose) -> Vec<LidarPoint> {
     let mut out = Vec::with_capacity(24_000);
     let tau = std::f64::consts::TAU;
     for k in 0..4000 {
@@ -123,7 +133,7 @@ pub fn livox(scene: &[Patch], origin: Vector3<f64>) -> Vec<LidarPoint> {
             let az = 40f64.to_radians() * (tau * 7.0 * s + ph).sin();
             let el = 12f64.to_radians() * (tau * 5.65 * s + 2.0 * ph).sin();
             let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
-            if let Some(p) = cast(scene, &origin, &dir) {
+            if let Some(p) = cast(scene, world_from_sensor, &dir) {
                 out.push(lidar_point(p, line, k as i64 * 25_000));
             }
         }
