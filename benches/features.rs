@@ -6,7 +6,6 @@ mod common;
 
 use mmslam::calib::{LidarKind, SensorId};
 use mmslam::features::{FeatureParams, extract_features};
-use nalgebra::Vector3;
 
 fn at(x: f64, y: f64) -> mmslam::geom::Pose {
     mmslam::geom::Pose::translation(x, y, 0.0)
