@@ -28,8 +28,12 @@ pub mod imu;
 pub mod io;
 pub mod keyframe;
 pub mod merge;
+<<<<<<< HEAD
 pub mod output;
 pub mod registration;
+=======
+pub mod odometry;
+>>>>>>> odom
 pub mod report;
 pub mod solver;
 pub mod spatial;
