@@ -197,16 +197,20 @@ fn indexed_scan(
         let idx = table.intern(&c.topic, &ty, Encoding::from_name(&c.message_encoding));
         channels.insert(*id, idx);
     }
+    if let Some(why) = unusable_index(file, s) {
+        warnings.push(why);
+        return Ok(None);
+    }
+    if s.chunk_indexes.iter().any(|ci| {
+        ci.message_index_offsets
+            .keys()
+            .any(|c| !channels.contains_key(c))
+    }) {
+        // A summary without repeated channel records: the channels are only in the chunks.
+        return Ok(None);
+    }
     let mut blocks = Vec::new();
     for ci in &s.chunk_indexes {
-        let end = ci.chunk_start_offset.checked_add(ci.chunk_length);
-        if end.is_none_or(|e| e > file.len()) || ci.message_index_offsets.is_empty() {
-            warnings.push(format!(
-                "MCAP chunk index at byte {} is unusable (outside the file or without message index): reading linearly",
-                ci.chunk_start_offset
-            ));
-            return Ok(None);
-        }
         let mut present = Vec::new();
         for (&chan, &off) in &ci.message_index_offsets {
             let Some(&topic) = channels.get(&chan) else {
@@ -235,6 +239,19 @@ fn indexed_scan(
         blocks,
         warnings: std::mem::take(warnings),
     }))
+}
+
+/// Why the chunk indexes cannot be used (outside the file, or without message indexes).
+fn unusable_index(file: &RandomAccess, s: &::mcap::Summary) -> Option<String> {
+    s.chunk_indexes.iter().find_map(|ci| {
+        let end = ci.chunk_start_offset.checked_add(ci.chunk_length);
+        (end.is_none_or(|e| e > file.len()) || ci.message_index_offsets.is_empty()).then(|| {
+            format!(
+                "MCAP chunk index at byte {} is unusable (outside the file or without message index): reading linearly",
+                ci.chunk_start_offset
+            )
+        })
+    })
 }
 
 /// Log times listed by the message index record at `offset`.

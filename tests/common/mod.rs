@@ -25,7 +25,9 @@ pub fn realdata() -> Option<PathBuf> {
     candidates.push(repo_dir().join("../../shared/realdata"));
     let found = candidates.into_iter().find(|p| p.is_dir());
     if found.is_none() {
-        eprintln!("notice: shared/realdata not found beside the checkout; skipping real-data checks");
+        eprintln!(
+            "notice: shared/realdata not found beside the checkout; skipping real-data checks"
+        );
     }
     found
 }
