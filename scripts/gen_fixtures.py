@@ -320,6 +320,78 @@ def expected(items):
     return msgs
 
 
+def mcap_records(buf):
+    """(offset, opcode, body_offset, length) of the top-level MCAP records."""
+    out, pos = [], 8
+    while pos + 9 <= len(buf):
+        op, ln = buf[pos], int.from_bytes(buf[pos + 1:pos + 9], "little")
+        out.append((pos, op, pos + 9, ln))
+        if op == 0x02:
+            break
+        pos += 9 + ln
+    return out
+
+
+def write_bad(ros1, ros2):
+    """The bad-input corpus (testdata/bad/): each file is broken in one documented way."""
+    bad = OUT.parent / "bad"
+    shutil.rmtree(bad, ignore_errors=True)
+    bad.mkdir()
+    good = (OUT / "ros1_zstd.mcap").read_bytes()
+    recs = mcap_records(good)
+    chunk = next(r for r in recs if r[1] == 0x06)
+    # chunk body: start u64, end u64, uncompressed_size u64, crc u32, compression str, records_len u64, records
+    clen = int.from_bytes(good[chunk[2] + 28:chunk[2] + 32], "little")
+    data_at = chunk[2] + 32 + clen + 8
+    b = bytearray(good)
+    for i in range(data_at + 20, data_at + 60):
+        b[i] ^= 0x5A
+    (bad / "corrupt_chunk.mcap").write_bytes(bytes(b))
+    b = bytearray(good)
+    b[chunk[2] + 16:chunk[2] + 24] = (1 << 40).to_bytes(8, "little")
+    (bad / "absurd_chunk_size.mcap").write_bytes(bytes(b))
+    third = recs[3]
+    b = bytearray(good[:-8])
+    b[third[0] + 1:third[0] + 9] = (1 << 62).to_bytes(8, "little")
+    (bad / "absurd_record_length_no_footer.mcap").write_bytes(bytes(b))
+    lz4 = (OUT / "ros1_lz4.bag").read_bytes()
+    (bad / "wrong_compression.bag").write_bytes(lz4.replace(b"compression=lz4", b"compression=lz5", 1))
+    bz2 = bytearray((OUT / "ros1_bz2.bag").read_bytes())
+    at = bz2.index(b"compression=bz2")
+    size_at = bz2.index(b"size=", at - 40) + 5
+    bz2[size_at:size_at + 4] = (0xFFFFFFF0).to_bytes(4, "little")
+    (bad / "absurd_chunk_size.bag").write_bytes(bytes(bz2))
+    write_bad_messages(bad / "bad_messages.mcap", ros2)
+
+
+def write_bad_messages(path, store):
+    """Well-formed MCAP whose payloads are broken (CDR)."""
+    clouds = make_clouds()
+    short = pc2_msg(store, False, clouds["/velodyne_points"][0])
+    short.data = short.data[:100]
+    livox = livox_msg(store, False, make_livox()[0])
+    livox.point_num = 41
+    ty = "sensor_msgs/msg/PointCloud2"
+    absurd = bytearray(store.serialize_cdr(pc2_msg(store, False, clouds["/velodyne_points"][1]), ty))
+    absurd[32:36] = (0x7FFFFFFF).to_bytes(4, "little")
+    imu = bytes(store.serialize_cdr(imu_msg(store, False, make_imu()[0]), "sensor_msgs/msg/Imu"))[:50]
+    payloads = [
+        ("/short_cloud", ty, bytes(store.serialize_cdr(short, ty))),
+        ("/bad_livox", "livox_ros_driver2/msg/CustomMsg",
+         bytes(store.serialize_cdr(livox, "livox_ros_driver2/msg/CustomMsg"))),
+        ("/absurd_fields", ty, bytes(absurd)),
+        ("/short_imu", "sensor_msgs/msg/Imu", imu),
+    ]
+    with open(path, "wb") as fh:
+        w = McapWriter(fh, compression=CompressionType.NONE)
+        w.start(profile="ros2", library="mmslam-fixtures")
+        for k, (topic, ty, data) in enumerate(payloads):
+            sid = w.register_schema(name=ty, encoding="ros2msg", data=b"")
+            cid = w.register_channel(topic=topic, message_encoding="cdr", schema_id=sid)
+            w.add_message(cid, log_time=T0 + k, data=data, publish_time=T0 + k)
+        w.finish()
+
+
 def main():
     OUT.mkdir(parents=True, exist_ok=True)
     ros1, ros2 = stores()
@@ -335,6 +407,7 @@ def main():
     write_ros2(OUT / "ros2_mcap", items, ros2, StoragePlugin.MCAP)
     write_ros1_mcap(OUT / "ros1_zstd.mcap", items, ros1, CompressionType.ZSTD)
     write_ros1_mcap(OUT / "ros1_lz4.mcap", items, ros1, CompressionType.LZ4)
+    write_bad(ros1, ros2)
     with open(OUT / "expected.json", "w") as fh:
         json.dump(dict(t0=T0, messages=expected(items)), fh, separators=(",", ":"))
     total = sum(p.stat().st_size for p in OUT.rglob("*") if p.is_file())

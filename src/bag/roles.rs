@@ -75,14 +75,16 @@ pub struct ResolvedTopics {
     pub detections: Vec<Detection>,
 }
 
-/// Detect roles of all sensor-typed topics (peeks at the first PointCloud2 message).
+/// Detect roles of all sensor-typed topics (peeks at the first PointCloud2 message; a topic
+/// whose first message cannot be read gets no role, with the error as its reason).
 pub fn detect(source: &dyn MessageSource) -> Result<Vec<Detection>> {
     let mut out = Vec::new();
     for (i, t) in source.topics().iter().enumerate() {
         let (role, reason) = match MsgKind::from_type_name(&t.type_name) {
             Some(MsgKind::Imu) => (Some(Role::Imu), format!("type {}", t.type_name)),
             Some(MsgKind::LivoxCustom) => (Some(Role::SolidState), format!("type {}", t.type_name)),
-            Some(MsgKind::PointCloud2) => pointcloud_role(source, i)?,
+            Some(MsgKind::PointCloud2) => pointcloud_role(source, i)
+                .unwrap_or_else(|e| (None, format!("first message unreadable: {e}"))),
             None => continue,
         };
         out.push(Detection {

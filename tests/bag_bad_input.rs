@@ -1,0 +1,150 @@
+//! Bad input never panics and never allocates from a lie: truncated files (cut at many
+//! offsets), a corrupted chunk, a wrong compression name, absurd length fields, a PointCloud2
+//! shorter than row_step*height and a CustomMsg whose point_num disagrees with its points each
+//! give an error naming the file (and topic/offset or time), or, for a damaged tail, a warning
+//! plus the messages before it.
+
+mod common;
+
+use mmslam::bag;
+use mmslam::calib::SensorId;
+use mmslam::decode;
+use std::path::Path;
+
+/// Open and read everything; Ok((messages, warnings)) or the first error as text.
+fn read_all(path: &Path) -> Result<(usize, Vec<String>), String> {
+    let src = bag::open(path).map_err(|e| e.to_string())?;
+    let all: Vec<usize> = (0..src.topics().len()).collect();
+    let mut n = 0;
+    for m in src.messages(&all) {
+        m.map_err(|e| e.to_string())?;
+        n += 1;
+    }
+    Ok((n, src.warnings().to_vec()))
+}
+
+fn error_of(rel: &str) -> String {
+    let path = common::testdata(rel);
+    let err = read_all(&path).expect_err(rel);
+    assert!(
+        err.contains(&path.display().to_string()),
+        "{rel}: error does not name the file: {err}"
+    );
+    err
+}
+
+#[test]
+fn container_corruption_is_an_error_naming_file_and_offset() {
+    let e = error_of("bad/corrupt_chunk.mcap");
+    assert!(e.contains("corrupt chunk at byte 44"), "{e}");
+    let e = error_of("bad/absurd_chunk_size.mcap");
+    assert!(e.contains("claims 1099511627776 uncompressed bytes"), "{e}");
+    let e = error_of("bad/wrong_compression.bag");
+    assert!(
+        e.contains("unknown compression \"lz5\"") && e.contains("byte 4109"),
+        "{e}"
+    );
+    let e = error_of("bad/absurd_chunk_size.bag");
+    assert!(e.contains("claims 4294967280 uncompressed bytes"), "{e}");
+}
+
+#[test]
+fn absurd_record_length_without_footer_keeps_the_messages_before_it() {
+    let (n, warnings) =
+        read_all(&common::testdata("bad/absurd_record_length_no_footer.mcap")).unwrap();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("damaged MCAP tail at byte")),
+        "{warnings:?}"
+    );
+    assert!(n > 0 && n < 32, "{n} messages before the damage");
+}
+
+#[test]
+fn broken_payloads_name_topic_time_and_byte() {
+    let path = common::testdata("bad/bad_messages.mcap");
+    let src = bag::open(&path).unwrap();
+    let all: Vec<usize> = (0..src.topics().len()).collect();
+    let mut errors = Vec::new();
+    for m in src.messages(&all) {
+        let m = m.unwrap();
+        let t = &src.topics()[m.topic];
+        let e = if t.type_name.ends_with("Imu") {
+            decode::decode_imu(&m.data, &t.type_name, &t.encoding).map(|_| ())
+        } else {
+            decode::decode_lidar(&m.data, &t.type_name, &t.encoding, SensorId(0)).map(|_| ())
+        };
+        let e = e
+            .expect_err(&t.name)
+            .into_error(src.path(), &t.name, m.log_time);
+        errors.push(e.to_string());
+    }
+    assert_eq!(errors.len(), 4);
+    let has = |topic: &str, what: &str| {
+        let e = errors.iter().find(|e| e.contains(topic)).unwrap();
+        assert!(e.contains(what) && e.contains("bad_messages.mcap"), "{e}");
+        assert!(e.contains(" at 1700000000.00000000"), "{e}");
+    };
+    has("/short_cloud", "shorter than row_step 1408 * height 1");
+    has("/bad_livox", "point_num 41 disagrees with the 40 points");
+    has("/absurd_fields", "fields: length 2147483647 needs at least");
+    has("/short_imu", "need 8 bytes");
+}
+
+/// Cut `rel` at many offsets: no panic; an error naming the file, or the messages before the
+/// cut (never more than the whole file has) with a warning about the damaged tail.
+fn truncate_everywhere(rel: &str, step: usize) -> (usize, usize) {
+    let src_path = common::testdata(rel);
+    let bytes = std::fs::read(&src_path).unwrap();
+    let full = read_all(&src_path).unwrap().0;
+    let dir = tempfile::tempdir().unwrap();
+    let name = src_path.file_name().unwrap();
+    let path = dir.path().join(name);
+    let (mut errors, mut partial) = (0, 0);
+    for cut in (0..bytes.len()).step_by(step) {
+        std::fs::write(&path, &bytes[..cut]).unwrap();
+        match read_all(&path) {
+            Err(e) => {
+                assert!(e.contains(&path.display().to_string()), "cut {cut}: {e}");
+                errors += 1;
+            }
+            Ok((n, warnings)) => {
+                assert!(n <= full, "cut {cut}: {n} > {full}");
+                assert!(
+                    !warnings.is_empty() || n == full,
+                    "cut {cut}: silent loss ({n} of {full})"
+                );
+                partial += 1;
+            }
+        }
+    }
+    (errors, partial)
+}
+
+#[test]
+fn truncated_files_never_panic() {
+    let (e, p) = truncate_everywhere("fixtures/ros1_zstd.mcap", 97);
+    // An MCAP cut anywhere after the first chunk keeps what precedes the cut.
+    assert!(p > 200, "mcap: {e} errors, {p} partial reads");
+    let (e, p) = truncate_everywhere("fixtures/ros2_mcap/ros2_mcap.mcap", 131);
+    assert!(p > 200, "ros2 mcap: {e} errors, {p} partial reads");
+    let (e, _) = truncate_everywhere("fixtures/ros1_lz4.bag", 89);
+    // A ROS 1 bag's index is at its end: any cut loses it, which is an error.
+    assert!(e > 300, "ros1: {e} errors");
+    let (e, p) = truncate_everywhere("fixtures/ros2_sqlite/ros2_sqlite.db3", 1021);
+    assert!(e + p > 60, "sqlite: {e} errors, {p} reads");
+}
+
+#[test]
+fn not_a_bag_and_missing_files() {
+    let e = error_of("fixtures/expected.json");
+    assert!(e.contains("not a recognised bag"), "{e}");
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nope.mcap");
+    let e = bag::open(&missing).err().unwrap().to_string();
+    assert!(e.contains("nope.mcap"), "{e}");
+    std::fs::write(dir.path().join("metadata.yaml"), "rosbag2_bagfile_information:\n  storage_identifier: sqlite3\n  relative_file_paths: [gone.db3]\n").unwrap();
+    let e = bag::open(dir.path()).err().unwrap().to_string();
+    assert!(e.contains("gone.db3"), "{e}");
+}
