@@ -1,0 +1,60 @@
+//! `mmslam topics` end to end: table, JSON, exit codes.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn testdata(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../testdata")
+        .join(rel)
+}
+
+fn mmslam(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_mmslam"))
+        .args(args)
+        .output()
+        .unwrap();
+    let s = |b: Vec<u8>| String::from_utf8(b).unwrap();
+    (out.status.code().unwrap(), s(out.stdout), s(out.stderr))
+}
+
+#[test]
+fn topics_json_lists_counts_rates_and_roles() {
+    let bag = testdata("fixtures/ros1_lz4.bag");
+    let (code, out, err) = mmslam(&["topics", bag.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["format"], "ros1 bag");
+    let topics = v["topics"].as_array().unwrap();
+    assert_eq!(topics.len(), 7);
+    let imu = topics.iter().find(|t| t["name"] == "/livox/imu").unwrap();
+    assert_eq!(imu["message_count"], 20);
+    assert_eq!(imu["encoding"], "ros1");
+    assert!((imu["rate_hz"].as_f64().unwrap() - 200.0).abs() < 1e-6);
+    let roles = v["roles"].as_array().unwrap();
+    let livox = roles.iter().find(|r| r["topic"] == "/livox/lidar").unwrap();
+    assert_eq!(livox["role"], "solid_state");
+}
+
+#[test]
+fn topics_table_and_error_exit_code() {
+    let bag = testdata("fixtures/ros2_mcap");
+    let (code, out, _) = mmslam(&["topics", bag.to_str().unwrap()]);
+    assert_eq!(code, 0);
+    assert!(
+        out.contains("rosbag2 (mcap)") && out.contains("/velodyne_points"),
+        "{out}"
+    );
+    assert!(
+        out.contains("spinning LiDAR: PointCloud2 with a ring field"),
+        "{out}"
+    );
+    assert!(out.contains("time span: 1700000000.000501000"), "{out}");
+    let bad = testdata("bad/wrong_compression.bag");
+    let (code, _, err) = mmslam(&["topics", bad.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("wrong_compression.bag") && err.contains("lz5"),
+        "{err}"
+    );
+}
