@@ -46,14 +46,21 @@ impl RandomAccess {
                 ),
             ));
         }
-        let mut buf = vec![0u8; n as usize];
+        let mut buf = Vec::with_capacity(n as usize);
         let mut f = self
             .file
             .lock()
             .map_err(|_| bag_err(&self.path, "file handle poisoned by an earlier panic"))?;
+        // `take` + `read_to_end` fills the buffer without zeroing it first.
         f.seek(SeekFrom::Start(offset))
-            .and_then(|_| f.read_exact(&mut buf))
+            .and_then(|_| (&mut *f).take(n).read_to_end(&mut buf))
             .map_err(|e| Error::io(&self.path, e))?;
+        if buf.len() as u64 != n {
+            return Err(bag_err(
+                &self.path,
+                format!("{what} at byte {offset}: file shrank while reading"),
+            ));
+        }
         Ok(buf)
     }
 }

@@ -517,6 +517,10 @@ impl McapLoader {
         };
         check_chunk(&self.file, &header, key)?;
         let mut out = Vec::new();
+        if let Some(records) = self.fast_decompress(&header, &data, key)? {
+            self.messages_in(&records, key, wanted, &mut out)?;
+            return Ok(out);
+        }
         for_each_chunk_record(&self.file, &header, &data, key, |rec| {
             if let Record::Message { header: m, data } = rec {
                 if let Some(topic) = self.keep(m.channel_id, wanted) {
@@ -529,6 +533,68 @@ impl McapLoader {
             }
         })?;
         Ok(out)
+    }
+
+    /// Chunk records without the generic reader's per-record copies, for uncompressed and zstd
+    /// chunks (`None`: use the generic reader, e.g. for lz4).
+    fn fast_decompress<'d>(
+        &self,
+        h: &ChunkHeader,
+        data: &'d [u8],
+        key: u64,
+    ) -> Result<Option<std::borrow::Cow<'d, [u8]>>> {
+        match h.compression.as_str() {
+            "" => Ok(Some(std::borrow::Cow::Borrowed(data))),
+            "zstd" => zstd::bulk::decompress(data, h.uncompressed_size as usize)
+                .map(|v| Some(std::borrow::Cow::Owned(v)))
+                .map_err(|e| {
+                    bag_err(
+                        self.file.path(),
+                        format!("corrupt chunk at byte {key} (compression \"zstd\"): {e}"),
+                    )
+                }),
+            _ => Ok(None),
+        }
+    }
+
+    /// Message records of wanted topics in a decompressed chunk. A Message record body is
+    /// channel u16, sequence u32, log_time u64, publish_time u64, then the payload.
+    fn messages_in(
+        &self,
+        buf: &[u8],
+        key: u64,
+        wanted: &[bool],
+        out: &mut Vec<RawMessage>,
+    ) -> Result<()> {
+        let mut p = 0usize;
+        while p + 9 <= buf.len() {
+            let (op, len) = op_len(&buf[p..]);
+            let body = usize::try_from(len)
+                .ok()
+                .and_then(|l| buf.get(p + 9..(p + 9).checked_add(l)?));
+            let Some(body) = body else {
+                return Err(bag_err(
+                    self.file.path(),
+                    format!(
+                        "corrupt chunk at byte {key}: record at chunk offset {p} runs past the chunk"
+                    ),
+                ));
+            };
+            if op == OP_MESSAGE && body.len() >= 22 {
+                let chan = u16::from_le_bytes([body[0], body[1]]);
+                let mut t = [0u8; 8];
+                t.copy_from_slice(&body[6..14]);
+                if let Some(topic) = self.keep(chan, wanted) {
+                    out.push(RawMessage {
+                        topic,
+                        log_time: stamp_u64(u64::from_le_bytes(t)),
+                        data: body[22..].to_vec(),
+                    });
+                }
+            }
+            p += 9 + body.len();
+        }
+        Ok(())
     }
 
     fn load_plain(&self, key: u64, end: u64, wanted: &[bool]) -> Result<Vec<RawMessage>> {

@@ -144,7 +144,7 @@ struct FieldReader {
 }
 
 impl FieldReader {
-    #[inline]
+    #[inline(always)]
     fn read<const N: usize>(&self, p: &[u8]) -> [u8; N] {
         let mut a = [0u8; N];
         if let Some(s) = p.get(self.offset..self.offset + N) {
@@ -157,7 +157,7 @@ impl FieldReader {
     }
 
     /// The value as f64 (range-checked against `point_step` when the table was read).
-    #[inline]
+    #[inline(always)]
     fn get(&self, p: &[u8]) -> f64 {
         match self.datatype {
             Datatype::I8 => f64::from(i8::from_le_bytes(self.read(p))),
@@ -172,7 +172,7 @@ impl FieldReader {
     }
 
     /// Fast path for the common little-endian f32 coordinates.
-    #[inline]
+    #[inline(always)]
     fn get_f32(&self, p: &[u8]) -> f32 {
         if self.datatype == Datatype::F32 && !self.big_endian {
             f32::from_le_bytes(self.read(p))
@@ -350,7 +350,7 @@ pub fn decode(r: WireReader<'_>, sensor: SensorId) -> DecodeResult<DecodedScan> 
 }
 
 /// One point, or `None` when a coordinate is not finite (non-dense clouds pad with NaN).
-#[inline]
+#[inline(always)]
 fn point(l: &Layout, p: &[u8], stamp: Stamp, src: TimeSource) -> Option<LidarPoint> {
     let xyz = [l.x.get_f32(p), l.y.get_f32(p), l.z.get_f32(p)];
     if !xyz.iter().all(|v| v.is_finite()) {
@@ -358,8 +358,8 @@ fn point(l: &Layout, p: &[u8], stamp: Stamp, src: TimeSource) -> Option<LidarPoi
     }
     let t = match (l.time, src) {
         (Some((f, _)), TimeSource::RelativeNanos) => Stamp(stamp.0 + f.get(p) as i64),
-        (Some((f, _)), TimeSource::RelativeSeconds) => stamp.offset_secs(f.get(p)),
-        (Some((f, _)), TimeSource::AbsoluteNanos) => Stamp(f.get(p).round() as i64),
+        (Some((f, _)), TimeSource::RelativeSeconds) => Stamp(stamp.0 + round_ns(f.get(p) * 1e9)),
+        (Some((f, _)), TimeSource::AbsoluteNanos) => Stamp(round_ns(f.get(p))),
         (Some((f, _)), TimeSource::AbsoluteSeconds) => abs_secs_to_stamp(f.get(p)),
         _ => stamp,
     };
@@ -376,6 +376,21 @@ pub fn field_names(r: WireReader<'_>) -> DecodeResult<Vec<String>> {
     Ok(parse(r)?.fields.into_iter().map(|f| f.name).collect())
 }
 
+/// Round half away from zero to i64, like `f64::round` (exact for |x| < 2^52) but without the
+/// libm call that `round` becomes on baseline x86-64, which dominated per-point time decoding.
+#[inline(always)]
+pub fn round_ns(x: f64) -> i64 {
+    let t = x as i64;
+    let f = x - t as f64;
+    if f >= 0.5 {
+        t + 1
+    } else if f <= -0.5 {
+        t - 1
+    } else {
+        t
+    }
+}
+
 /// Absolute seconds (f64) to nanoseconds, splitting off the whole seconds first so the
 /// fraction keeps all the precision the f64 has (a plain `secs * 1e9` loses ~100 ns at epoch
 /// scale).
@@ -384,10 +399,98 @@ pub fn abs_secs_to_stamp(secs: f64) -> Stamp {
         return Stamp(0);
     }
     let whole = secs.floor();
-    let frac_ns = ((secs - whole) * 1e9).round() as i64;
+    let frac_ns = round_ns((secs - whole) * 1e9);
     Stamp(
         (whole as i64)
             .saturating_mul(1_000_000_000)
             .saturating_add(frac_ns),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_ns_matches_f64_round() {
+        for x in [
+            0.0,
+            0.4999,
+            0.5,
+            1.5,
+            2.5,
+            -0.5,
+            -1.5,
+            -2.4,
+            -2.6,
+            1e15 + 0.5,
+            -1e15 - 0.5,
+            123.456,
+        ] {
+            assert_eq!(round_ns(x), x.round() as i64, "{x}");
+        }
+    }
+
+    /// A hand-built ROS 1 cloud with the integer datatypes the fixtures do not cover.
+    #[test]
+    fn every_datatype_and_organized_rows() {
+        let mut b = Vec::new();
+        let u32le = |b: &mut Vec<u8>, v: u32| b.extend_from_slice(&v.to_le_bytes());
+        u32le(&mut b, 1); // seq
+        u32le(&mut b, 100); // sec
+        u32le(&mut b, 0); // nsec
+        u32le(&mut b, 0); // frame_id ""
+        u32le(&mut b, 2); // height
+        u32le(&mut b, 1); // width
+        let fields: [(&str, u32, u8); 6] = [
+            ("x", 0, 1),
+            ("y", 1, 3),
+            ("z", 3, 5),
+            ("intensity", 7, 6),
+            ("ring", 11, 2),
+            ("t", 12, 6),
+        ];
+        u32le(&mut b, fields.len() as u32);
+        for (n, off, dt) in fields {
+            u32le(&mut b, n.len() as u32);
+            b.extend_from_slice(n.as_bytes());
+            u32le(&mut b, off);
+            b.push(dt);
+            u32le(&mut b, 1);
+        }
+        b.push(0); // little-endian
+        u32le(&mut b, 16); // point_step
+        u32le(&mut b, 20); // row_step (4 bytes of row padding)
+        u32le(&mut b, 40);
+        for row in 0..2i32 {
+            let mut p = Vec::new();
+            p.push((-3 - row) as i8 as u8);
+            p.extend_from_slice(&(-300i16 - row as i16).to_le_bytes());
+            p.extend_from_slice(&(-70_000i32 - row).to_le_bytes());
+            p.extend_from_slice(&(4_000_000_000u32).to_le_bytes());
+            p.push(7 + row as u8);
+            p.extend_from_slice(&(1000u32 + row as u32).to_le_bytes());
+            p.extend_from_slice(&[9, 9, 9, 9]);
+            b.extend_from_slice(&p);
+        }
+        b.push(1);
+        let d = decode(WireReader::ros1(&b), SensorId(2)).unwrap();
+        assert_eq!(d.time_source, TimeSource::RelativeNanos);
+        let p = &d.scan.points;
+        assert_eq!(p.len(), 2);
+        assert_eq!(p[1].xyz, [-4.0, -301.0, -70_001.0]);
+        assert_eq!(p[0].intensity, 4e9);
+        assert_eq!((p[0].ring, p[1].ring), (7, 8));
+        assert_eq!(p[1].t, Stamp(100_000_001_001));
+        // data one byte shorter than row_step * height
+        let mut short = b.clone();
+        let at = short.len() - 1 - 40 - 4;
+        short[at..at + 4].copy_from_slice(&39u32.to_le_bytes());
+        short.remove(short.len() - 2);
+        let e = decode(WireReader::ros1(&short), SensorId(2)).unwrap_err();
+        assert!(
+            e.message.contains("shorter than row_step 20 * height 2"),
+            "{e}"
+        );
+    }
 }
