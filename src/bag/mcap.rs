@@ -197,16 +197,20 @@ fn indexed_scan(
         let idx = table.intern(&c.topic, &ty, Encoding::from_name(&c.message_encoding));
         channels.insert(*id, idx);
     }
+    if let Some(why) = unusable_index(file, s) {
+        warnings.push(why);
+        return Ok(None);
+    }
+    if s.chunk_indexes.iter().any(|ci| {
+        ci.message_index_offsets
+            .keys()
+            .any(|c| !channels.contains_key(c))
+    }) {
+        // A summary without repeated channel records: the channels are only in the chunks.
+        return Ok(None);
+    }
     let mut blocks = Vec::new();
     for ci in &s.chunk_indexes {
-        let end = ci.chunk_start_offset.checked_add(ci.chunk_length);
-        if end.is_none_or(|e| e > file.len()) || ci.message_index_offsets.is_empty() {
-            warnings.push(format!(
-                "MCAP chunk index at byte {} is unusable (outside the file or without message index): reading linearly",
-                ci.chunk_start_offset
-            ));
-            return Ok(None);
-        }
         let mut present = Vec::new();
         for (&chan, &off) in &ci.message_index_offsets {
             let Some(&topic) = channels.get(&chan) else {
@@ -235,6 +239,19 @@ fn indexed_scan(
         blocks,
         warnings: std::mem::take(warnings),
     }))
+}
+
+/// Why the chunk indexes cannot be used (outside the file, or without message indexes).
+fn unusable_index(file: &RandomAccess, s: &::mcap::Summary) -> Option<String> {
+    s.chunk_indexes.iter().find_map(|ci| {
+        let end = ci.chunk_start_offset.checked_add(ci.chunk_length);
+        (end.is_none_or(|e| e > file.len()) || ci.message_index_offsets.is_empty()).then(|| {
+            format!(
+                "MCAP chunk index at byte {} is unusable (outside the file or without message index): reading linearly",
+                ci.chunk_start_offset
+            )
+        })
+    })
 }
 
 /// Log times listed by the message index record at `offset`.
@@ -500,6 +517,10 @@ impl McapLoader {
         };
         check_chunk(&self.file, &header, key)?;
         let mut out = Vec::new();
+        if let Some(records) = self.fast_decompress(&header, &data, key)? {
+            self.messages_in(&records, key, wanted, &mut out)?;
+            return Ok(out);
+        }
         for_each_chunk_record(&self.file, &header, &data, key, |rec| {
             if let Record::Message { header: m, data } = rec {
                 if let Some(topic) = self.keep(m.channel_id, wanted) {
@@ -512,6 +533,68 @@ impl McapLoader {
             }
         })?;
         Ok(out)
+    }
+
+    /// Chunk records without the generic reader's per-record copies, for uncompressed and zstd
+    /// chunks (`None`: use the generic reader, e.g. for lz4).
+    fn fast_decompress<'d>(
+        &self,
+        h: &ChunkHeader,
+        data: &'d [u8],
+        key: u64,
+    ) -> Result<Option<std::borrow::Cow<'d, [u8]>>> {
+        match h.compression.as_str() {
+            "" => Ok(Some(std::borrow::Cow::Borrowed(data))),
+            "zstd" => zstd::bulk::decompress(data, h.uncompressed_size as usize)
+                .map(|v| Some(std::borrow::Cow::Owned(v)))
+                .map_err(|e| {
+                    bag_err(
+                        self.file.path(),
+                        format!("corrupt chunk at byte {key} (compression \"zstd\"): {e}"),
+                    )
+                }),
+            _ => Ok(None),
+        }
+    }
+
+    /// Message records of wanted topics in a decompressed chunk. A Message record body is
+    /// channel u16, sequence u32, log_time u64, publish_time u64, then the payload.
+    fn messages_in(
+        &self,
+        buf: &[u8],
+        key: u64,
+        wanted: &[bool],
+        out: &mut Vec<RawMessage>,
+    ) -> Result<()> {
+        let mut p = 0usize;
+        while p + 9 <= buf.len() {
+            let (op, len) = op_len(&buf[p..]);
+            let body = usize::try_from(len)
+                .ok()
+                .and_then(|l| buf.get(p + 9..(p + 9).checked_add(l)?));
+            let Some(body) = body else {
+                return Err(bag_err(
+                    self.file.path(),
+                    format!(
+                        "corrupt chunk at byte {key}: record at chunk offset {p} runs past the chunk"
+                    ),
+                ));
+            };
+            if op == OP_MESSAGE && body.len() >= 22 {
+                let chan = u16::from_le_bytes([body[0], body[1]]);
+                let mut t = [0u8; 8];
+                t.copy_from_slice(&body[6..14]);
+                if let Some(topic) = self.keep(chan, wanted) {
+                    out.push(RawMessage {
+                        topic,
+                        log_time: stamp_u64(u64::from_le_bytes(t)),
+                        data: body[22..].to_vec(),
+                    });
+                }
+            }
+            p += 9 + body.len();
+        }
+        Ok(())
     }
 
     fn load_plain(&self, key: u64, end: u64, wanted: &[bool]) -> Result<Vec<RawMessage>> {
