@@ -28,15 +28,14 @@ pub mod imu;
 pub mod io;
 pub mod keyframe;
 pub mod merge;
-<<<<<<< HEAD
+pub mod odometry;
 pub mod output;
 pub mod registration;
-=======
-pub mod odometry;
->>>>>>> odom
 pub mod report;
 pub mod solver;
 pub mod spatial;
+=======
+>>>>>>> est
 pub mod sync;
 pub mod time;
 

@@ -114,11 +114,12 @@ fn auto_scale(norm_raw: f64, gravity_m_s2: f64) -> Result<f64> {
     }
 }
 
-/// Converts decoded samples into SI body-frame measurements: time offset applied
-/// (`t_imu = t_sensor + time_offset_s`), acceleration scaled by `scale` (see [`accel_scale`]),
-/// both vectors rotated by `body_from_imu` (identity when body = IMU, the convention; a lever
-/// arm would need angular acceleration and is not compensated). Non-finite samples are skipped
-/// and counted in the second return value.
+/// Converts decoded samples into SI body-frame measurements: acceleration scaled by `scale`
+/// (see [`accel_scale`]), both vectors rotated by `body_from_imu` (identity when body = IMU, the
+/// convention; a lever arm would need angular acceleration and is not compensated). Times are
+/// kept: the samples must already be in the reference clock (`sync::Sweep::imu` is; the
+/// synchronizer applies the rig's `time_offset_s`). Non-finite samples are skipped and counted
+/// in the second return value.
 pub fn to_measurements(
     samples: &[ImuSample],
     calib: &ImuCalib,
@@ -135,7 +136,7 @@ pub fn to_measurements(
             continue;
         }
         out.push(ImuMeasurement {
-            t: s.t.offset_secs(calib.time_offset_s),
+            t: s.t,
             gyro: Gyro(rot * s.gyro_rad_s),
             accel: Accel(rot * (s.accel_raw * scale)),
         });

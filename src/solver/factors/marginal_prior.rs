@@ -76,8 +76,8 @@ impl Factor for MarginalPriorFactor {
                 return None;
             }
             let j0 = self.jacobian.columns(off, dim);
-            r += &j0 * x.local(x0);
-            jacobians.push(&j0 * x.local_jacobian(x0));
+            r += j0 * x.local(x0);
+            jacobians.push(j0 * x.local_jacobian(x0));
         }
         (jacobians.len() == self.keys.len()).then_some(Linearization {
             residual: r,

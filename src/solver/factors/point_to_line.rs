@@ -2,7 +2,8 @@
 //! `world_from_body` against the world line through `a` and `b`. The paper's scalar distance
 //! `|(p - a) x (p - b)| / |a - b|` is the norm of the 3-vector used here,
 //! `r = w ((p - a) x (p - b)) / |a - b|`, which has the same squared cost but a smooth
-//! Jacobian at zero distance: `dr/dp = w hat(b - a) / |a - b|`, `dp/d[theta, t] = [-R hat(p_b), I]`.
+//! Jacobian at zero distance: `dr/dp = w hat(b - a) / |a - b|`, `dp/d[theta, t] = [-R hat(p_b), R]`
+//! (body-frame perturbation).
 
 use super::dyn_mat;
 use crate::geom::lie::hat;
@@ -65,7 +66,7 @@ impl Factor for PointToLineFactor {
         let mut j = SMatrix::<f64, 3, 6>::zeros();
         j.fixed_view_mut::<3, 3>(0, 0)
             .copy_from(&(-dr_dp * rot * hat(&self.point_body)));
-        j.fixed_view_mut::<3, 3>(0, 3).copy_from(&dr_dp);
+        j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(dr_dp * rot));
         Some(Linearization {
             residual: DVector::from_column_slice(r.as_slice()),
             jacobians: vec![dyn_mat(&j)],
