@@ -6,7 +6,7 @@ Needs `cargo build --release --example gicp_pair` (binary in $CARGO_TARGET_DIR/r
 Prints a Markdown table (translation / rotation differences) for docs/calibration.md and exits
 non-zero when a pair differs by more than 1 cm or 0.05 degrees.
 """
-import argparse, json, os, subprocess, sys
+import argparse, json, os, subprocess, sys, time
 import numpy as np
 import small_gicp as sg
 
@@ -84,7 +84,9 @@ def main():
         tpath, spath = os.path.join(rp, tp), os.path.join(rp, spth)
         target, source = read_xyz(tpath), read_xyz(spath)
         init = np.eye(4)
+        t0 = time.perf_counter()
         ref, it_ref, _ = small_gicp_align(target, source, init)
+        print(f"<!-- {name}: small_gicp preprocess+align {1e3 * (time.perf_counter() - t0):.0f} ms wall, 1 thread -->")
         for schedule in (False, True):
             T, it, conv = ours(a.bin, tpath, spath, init, schedule)
             dt, dr = diff(ref, T)

@@ -126,7 +126,7 @@ fn span_imu(scan: &LidarScan, offset_s: f64) -> Option<(f64, f64)> {
         .fold((i64::MAX, i64::MIN), |(lo, hi), p| {
             (lo.min(p.t.0), hi.max(p.t.0))
         });
-    (a <= b).then(|| (a as f64 * 1e-9 + offset_s, b as f64 * 1e-9 + offset_s))
+    (a <= b).then_some((a as f64 * 1e-9 + offset_s, b as f64 * 1e-9 + offset_s))
 }
 
 fn inside(seg: &Segment, span: (f64, f64), margin: f64) -> bool {
@@ -229,8 +229,10 @@ pub fn calibrate(
     let body_from_ref = initial.lidars[ref_idx].body_from_lidar;
     for (k, l) in initial.lidars.iter().enumerate() {
         let motion = still_motion(&still[k], p)?;
-        if let Some((m, deg)) = motion {
-            if m > p.still_max_motion_m || deg > p.still_max_motion_deg {
+        if let Some((m, deg)) = motion
+            && (m > p.still_max_motion_m || deg > p.still_max_motion_deg)
+        {
+            {
                 return Err(Error::Calib(format!(
                     "{}: the LiDAR moved by {:.3} m / {:.2} deg during the IMU-still segment {:.2}..{:.2} s; \
                      calibration needs a truly still rig",
@@ -321,10 +323,10 @@ fn mean_gyro(imu: &[ImuSample], seg: &Segment) -> Vector3<f64> {
 fn group_scans<'a>(scans: &'a [LidarScan], rig: &Rig) -> Vec<Vec<&'a LidarScan>> {
     let mut out: Vec<Vec<&LidarScan>> = vec![Vec::new(); rig.lidars.len()];
     for s in scans {
-        if let Some(v) = out.get_mut(usize::from(s.sensor.0)) {
-            if !s.points.is_empty() {
-                v.push(s);
-            }
+        if let Some(v) = out.get_mut(usize::from(s.sensor.0))
+            && !s.points.is_empty()
+        {
+            v.push(s);
         }
     }
     for v in &mut out {

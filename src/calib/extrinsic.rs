@@ -245,7 +245,7 @@ pub fn check(name: &str, q: &ExtrinsicQuality, p: &ExtrinsicParams) -> Result<()
             q.rmse_m, p.max_rmse_m
         ));
     }
-    if !(q.condition_number <= p.max_condition_number) {
+    if q.condition_number.is_nan() || q.condition_number > p.max_condition_number {
         return fail(format!(
             "degenerate geometry: Hessian condition number {:.3e} > {:.1e} (the common view lacks planes in three directions)",
             q.condition_number, p.max_condition_number

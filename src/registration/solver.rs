@@ -93,6 +93,10 @@ pub struct Correspondence {
 pub trait CorrespondenceCost: Sync {
     /// Number of source points.
     fn len(&self) -> usize;
+    /// No source points.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
     /// The target index matched to source point `i` under `target_from_source` (inliers only).
     fn associate(&self, target_from_source: &Pose, i: usize) -> Option<usize>;
     /// The residual of source point `i` against target point `j` under `target_from_source`.

@@ -21,6 +21,9 @@ impl Default for VoxelParams {
     }
 }
 
+/// Running sum and count of the points in one voxel.
+type Cell = (Vector3<f64>, u32);
+
 /// Integer key of the voxel containing `p`, or `None` when outside the i32 range (or non-finite).
 pub fn voxel_key(p: &Vector3<f64>, inv_size: f64) -> Option<[i32; 3]> {
     let f = |x: f64| {
@@ -41,7 +44,7 @@ pub fn downsample(points: &[Vector3<f64>], voxel_size_m: f64) -> Vec<Vector3<f64
             .collect();
     }
     let inv = 1.0 / voxel_size_m;
-    let mut map: FxHashMap<[i32; 3], (Vector3<f64>, u32)> = FxHashMap::default();
+    let mut map: FxHashMap<[i32; 3], Cell> = FxHashMap::default();
     for p in points {
         if let Some(k) = voxel_key(p, inv) {
             let e = map.entry(k).or_insert((Vector3::zeros(), 0));
@@ -49,7 +52,7 @@ pub fn downsample(points: &[Vector3<f64>], voxel_size_m: f64) -> Vec<Vector3<f64
             e.1 += 1;
         }
     }
-    let mut cells: Vec<([i32; 3], (Vector3<f64>, u32))> = map.into_iter().collect();
+    let mut cells: Vec<([i32; 3], Cell)> = map.into_iter().collect();
     cells.sort_unstable_by_key(|(k, _)| *k);
     cells
         .into_iter()

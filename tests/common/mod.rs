@@ -25,7 +25,9 @@ pub fn realdata() -> Option<PathBuf> {
     candidates.push(repo_dir().join("../../shared/realdata"));
     let found = candidates.into_iter().find(|p| p.is_dir());
     if found.is_none() {
-        eprintln!("notice: shared/realdata not found beside the checkout; skipping real-data checks");
+        eprintln!(
+            "notice: shared/realdata not found beside the checkout; skipping real-data checks"
+        );
     }
     found
 }
@@ -34,3 +36,5 @@ pub fn realdata() -> Option<PathBuf> {
 pub fn realdata_file(rel: &str) -> Option<PathBuf> {
     realdata().map(|d| d.join(rel))
 }
+
+pub mod synth;
