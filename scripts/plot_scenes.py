@@ -82,7 +82,7 @@ def main():
             P = np.concatenate(P)
             zg = sc.ground_height(P[:, 0], P[:, 1])
             sel = (P[:, 2] - zg > 0.15) & (P[:, 2] - zg < 2.2)
-            ax.scatter(P[sel, 0], P[sel, 1], s=0.05, c="k", alpha=0.35, lw=0, rasterized=True)
+            ax.scatter(P[sel, 0], P[sel, 1], s=0.05 if sel.sum() > 200000 else 0.6, c="k", alpha=0.35, lw=0, rasterized=True)
             ax.plot([], [], "k.", ms=3, label="VLP-16 map (GT poses, 0.15-2.2 m above ground)")
     t_ns, p, q = rb.load_tum(d / "gt.tum")
     ax.plot(p[:, 0], p[:, 1], "r-", lw=1.0, label="ground-truth trajectory")
