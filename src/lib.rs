@@ -28,6 +28,7 @@ pub mod imu;
 pub mod io;
 pub mod keyframe;
 pub mod merge;
+pub mod odometry;
 pub mod output;
 pub mod registration;
 pub mod report;
