@@ -34,8 +34,6 @@ pub mod registration;
 pub mod report;
 pub mod solver;
 pub mod spatial;
-=======
->>>>>>> est
 pub mod sync;
 pub mod time;
 
