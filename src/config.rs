@@ -4,7 +4,12 @@
 
 use crate::deskew::DeskewParams;
 use crate::error::{Error, Result};
+use crate::features::FeatureParams;
+use crate::imu::ImuInitParams;
 use crate::keyframe::KeyframeParams;
+use crate::merge::MergeParams;
+use crate::odometry::{LocalMapParams, ScanToMapParams};
+use crate::pipeline::mapping::MapParams;
 use crate::sync::SyncParams;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -14,8 +19,14 @@ use std::path::Path;
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     pub sync: SyncParams,
+    pub imu_init: ImuInitParams,
     pub deskew: DeskewParams,
+    pub features: FeatureParams,
+    pub merge: MergeParams,
+    pub scan_to_map: ScanToMapParams,
+    pub local_map: LocalMapParams,
     pub keyframes: KeyframeParams,
+    pub map: MapParams,
 }
 
 impl Config {

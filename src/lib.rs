@@ -30,6 +30,7 @@ pub mod keyframe;
 pub mod merge;
 pub mod odometry;
 pub mod output;
+pub mod pipeline;
 pub mod registration;
 pub mod report;
 pub mod solver;

@@ -40,32 +40,47 @@ impl Reporter {
         time: Option<Stamp>,
         message: impl Into<String>,
     ) {
-        let key = (kind.to_string(), source.unwrap_or("").to_string());
-        let shown = self
-            .warnings
-            .iter()
-            .filter(|w| w.kind == key.0 && w.source.as_deref().unwrap_or("") == key.1)
-            .count();
-        if self.max_per_kind > 0 && shown >= self.max_per_kind {
-            *self.suppressed.entry(key).or_insert(0) += 1;
-            return;
-        }
         let w = Warning {
             kind: kind.to_string(),
             source: source.map(str::to_string),
             time,
             message: message.into(),
         };
-        tracing::warn!(
-            "{}{}: {}",
-            w.kind,
-            w.source
+        if let Some(w) = self.store(w) {
+            let src = w
+                .source
                 .as_deref()
                 .map(|s| format!(" [{s}]"))
-                .unwrap_or_default(),
-            w.message
-        );
+                .unwrap_or_default();
+            tracing::warn!("{}{}: {}", w.kind, src, w.message);
+        }
+    }
+
+    /// Stores a warning unless its (kind, source) already has `max_per_kind` stored ones, in
+    /// which case it is only counted. Returns the stored warning.
+    fn store(&mut self, w: Warning) -> Option<&Warning> {
+        let source = w.source.clone().unwrap_or_default();
+        let shown = self
+            .warnings
+            .iter()
+            .filter(|x| x.kind == w.kind && x.source.as_deref().unwrap_or("") == source)
+            .count();
+        if self.max_per_kind > 0 && shown >= self.max_per_kind {
+            *self.suppressed.entry((w.kind, source)).or_insert(0) += 1;
+            return None;
+        }
         self.warnings.push(w);
+        self.warnings.last()
+    }
+
+    /// Appends another reporter's warnings (and suppressed counts) after this one's.
+    pub fn extend(&mut self, other: Reporter) {
+        for w in other.warnings {
+            self.store(w);
+        }
+        for (k, n) in other.suppressed {
+            *self.suppressed.entry(k).or_insert(0) += n;
+        }
     }
 
     pub fn warnings(&self) -> &[Warning] {

@@ -33,6 +33,9 @@ pub enum Command {
     /// Evaluate estimated trajectories against a ground truth (APE, RPE, end-to-end; agrees
     /// with evo). Exit codes: 0 ok, 1 error, 3 a --max-* bound was crossed.
     Eval(crate::cmd_eval::EvalArgs),
+    /// Estimate the trajectory and build the map: writes trajectory.tum, map.ply, map.laz and
+    /// run.json into --out.
+    Run(crate::cmd_run::RunArgs),
     /// Print the default configuration.
     Config {
         #[command(subcommand)]
@@ -53,6 +56,10 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Eval(args) => crate::cmd_eval::run(&args),
+        Command::Run(args) => {
+            crate::cmd_run::run(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Config {
             action: ConfigAction::PrintDefault,
         } => {

@@ -2,7 +2,9 @@
 
 mod args;
 mod cmd_eval;
+mod cmd_run;
 mod cmd_topics;
+mod threads;
 
 use clap::Parser;
 use std::io::IsTerminal;

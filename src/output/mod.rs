@@ -6,6 +6,7 @@
 pub mod atomic;
 pub mod las;
 pub mod ply;
+pub mod run;
 pub mod tum;
 
 use crate::time::Stamp;

@@ -1,0 +1,146 @@
+//! Writes everything `mmslam run` produces into the output directory: `trajectory.tum`,
+//! `map.ply`, `map.laz` and `run.json` (effective config and rig, mmslam version, input digest,
+//! per-sweep facts, warnings, and — unless disabled — wall-clock timings). Each file is written
+//! atomically; nothing is written when the run failed.
+
+use crate::bag::MessageSource;
+use crate::config::Config;
+use crate::error::{Error, Result};
+use crate::pipeline::{RunOptions, RunOutput};
+use crate::report::Reporter;
+use serde_json::json;
+use sha2::{Digest, Sha256};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+/// What `run.json` says about the run besides its results.
+pub struct RunContext<'a> {
+    pub input: &'a Path,
+    pub source: &'a dyn MessageSource,
+    pub config: &'a Config,
+    pub options: &'a RunOptions,
+    pub reporter: &'a Reporter,
+    /// Include wall-clock timings (the only non-deterministic content of `run.json`).
+    pub with_timings: bool,
+}
+
+/// Writes all outputs; returns the paths written.
+pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let traj = dir.join("trajectory.tum");
+    super::tum::write(&traj, &output.trajectory)?;
+    let cloud = output.map.render();
+    let ply = dir.join("map.ply");
+    super::ply::write(&ply, &cloud)?;
+    let laz = dir.join("map.laz");
+    super::las::write(&laz, &cloud)?;
+    let report = dir.join("run.json");
+    let mut doc = run_json(output, ctx, cloud.len())?;
+    if ctx.with_timings {
+        doc["timings"] = timings_json(output);
+    }
+    let text = serde_json::to_string_pretty(&doc).map_err(|e| Error::Output {
+        path: report.clone(),
+        message: e.to_string(),
+    })?;
+    super::atomic::write_bytes(&report, format!("{text}\n").as_bytes())?;
+    Ok(vec![traj, ply, laz, report])
+}
+
+fn run_json(
+    output: &RunOutput,
+    ctx: &RunContext<'_>,
+    map_points: usize,
+) -> Result<serde_json::Value> {
+    let (bytes, sha256) = digest(ctx.input)?;
+    let suppressed: Vec<serde_json::Value> = ctx
+        .reporter
+        .suppressed()
+        .iter()
+        .map(|((kind, source), n)| json!({"kind": kind, "source": source, "count": n}))
+        .collect();
+    Ok(json!({
+        "mmslam_version": env!("CARGO_PKG_VERSION"),
+        "input": {
+            "path": ctx.input.display().to_string(),
+            "format": ctx.source.format(),
+            "bytes": bytes,
+            "sha256": sha256,
+            "topics": ctx.source.topics(),
+        },
+        "options": {
+            "lidars": ctx.options.lidars,
+            "no_imu": ctx.options.no_imu,
+            "max_sweeps": ctx.options.max_sweeps,
+        },
+        "rig": output.rig.to_toml_string(),
+        "config": ctx.config,
+        "status": output.status,
+        "map_points": map_points,
+        "warnings": ctx.reporter.warnings(),
+        "suppressed_warnings": suppressed,
+        "frames": output.frames,
+    }))
+}
+
+fn timings_json(output: &RunOutput) -> serde_json::Value {
+    let t = &output.timings;
+    let total = t.decode_s
+        + t.sync_s
+        + t.deskew_s
+        + t.features_s
+        + t.merge_s
+        + t.odometry_s
+        + t.mapping_s
+        + t.loops_s
+        + t.output_s;
+    let n = output.frames.len().max(1) as f64;
+    let span = match (output.trajectory.first(), output.trajectory.last()) {
+        (Some(a), Some(b)) => b.0.secs_since(a.0),
+        _ => 0.0,
+    };
+    json!({
+        "stages_s": t,
+        "total_s": total,
+        "ms_per_sweep": total * 1e3 / n,
+        "sweeps_per_second": if total > 0.0 { n / total } else { 0.0 },
+        "realtime_factor": if total > 0.0 { span / total } else { 0.0 },
+    })
+}
+
+/// Size and SHA-256 of the input: the file, or every file of a bag folder in name order.
+fn digest(path: &Path) -> Result<(u64, String)> {
+    let mut files = Vec::new();
+    if path.is_dir() {
+        let entries = std::fs::read_dir(path).map_err(|e| Error::io(path, e))?;
+        for e in entries {
+            let e = e.map_err(|e| Error::io(path, e))?;
+            if e.path().is_file() {
+                files.push(e.path());
+            }
+        }
+        files.sort();
+    } else {
+        files.push(path.to_path_buf());
+    }
+    let mut hasher = Sha256::new();
+    let mut total = 0u64;
+    let mut buf = vec![0u8; 1 << 20];
+    for f in &files {
+        let mut file = std::fs::File::open(f).map_err(|e| Error::io(f, e))?;
+        loop {
+            let n = file.read(&mut buf).map_err(|e| Error::io(f, e))?;
+            if n == 0 {
+                break;
+            }
+            total += n as u64;
+            hasher.update(buf.get(..n).unwrap_or_default());
+        }
+    }
+    let hex: String = hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    Ok((total, hex))
+}

@@ -1,0 +1,415 @@
+//! The per-sweep pipeline, in the order of the paper's Fig. 2: split-and-merge sweeps, IMU
+//! prediction, per-point deskew, feature extraction per LiDAR, bad-frame rejection and merge,
+//! scan-to-map odometry, keyframes and maps. Every stage is one call; the math lives in the
+//! stage modules.
+
+pub mod mapping;
+pub mod motion;
+pub mod report;
+
+use crate::bag::{SensorMsg, SensorStream};
+use crate::calib::{LidarCalib, Rig, SensorId};
+use crate::config::Config;
+use crate::decode::{self, ImuSample};
+use crate::deskew::deskew_points;
+use crate::error::{Error, Result};
+use crate::features::{FeatureSet, extract_features};
+use crate::geom::Pose;
+use crate::imu::initialize;
+use crate::keyframe::KeyframeSelector;
+use crate::merge::{MergedFrame, merge_features, report_bad_frames};
+use crate::odometry::{LocalMap, ScanToMapResult, scan_to_map};
+use crate::report::Reporter;
+use crate::sync::{Sweep, Synchronizer};
+use crate::time::Stamp;
+use mapping::GlobalMap;
+use motion::{MotionModel, Prediction};
+use rayon::prelude::*;
+use report::{FrameReport, RunStatus, StageTimings, Stopwatch};
+
+/// What to run (CLI options, not tuning).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunOptions {
+    /// Names of the rig LiDARs to use (`None`: all).
+    pub lidars: Option<Vec<String>>,
+    /// Ignore the IMU even when the rig has one.
+    pub no_imu: bool,
+    /// Stop after this many sweeps.
+    pub max_sweeps: Option<usize>,
+}
+
+/// Everything a run produces; `output` writes it.
+#[derive(Debug)]
+pub struct RunOutput {
+    /// The rig actually used (after `RunOptions::lidars`), with `SensorId`s as in the map.
+    pub rig: Rig,
+    /// One body pose per sweep, stamped at the sweep end.
+    pub trajectory: Vec<(Stamp, Pose)>,
+    pub map: GlobalMap,
+    pub frames: Vec<FrameReport>,
+    pub timings: StageTimings,
+    pub status: RunStatus,
+}
+
+/// Runs the whole recording. `progress` receives the fraction of the bag's time span done.
+pub fn run(
+    stream: &SensorStream,
+    config: &Config,
+    options: &RunOptions,
+    reporter: &mut Reporter,
+    progress: &mut dyn FnMut(f64),
+) -> Result<RunOutput> {
+    let (rig, id_map) = select_lidars(stream.rig(), options)?;
+    let motion = motion_model(stream, &rig, config, options, reporter)?;
+    let mut pipeline = Pipeline::new(rig, config, motion);
+    let mut sync = Synchronizer::new(&pipeline.rig, &config.sync);
+    let span = stream_span(stream);
+    let mut decode_reporter = Reporter::new();
+    let mut clock = Stopwatch::start();
+    for msg in stream.iter(&mut decode_reporter) {
+        pipeline.timings.decode_s += clock.lap();
+        let msg = match msg {
+            Ok(m) => m,
+            Err(e) => {
+                reporter.warn(
+                    "bag_read_error",
+                    None,
+                    None,
+                    format!("{e}; the run continues with the messages read before it"),
+                );
+                break;
+            }
+        };
+        match msg {
+            SensorMsg::Imu(s) => sync.push_imu(s, reporter),
+            SensorMsg::Lidar(mut scan) => {
+                let Some(id) = id_map.get(scan.sensor.0 as usize).copied().flatten() else {
+                    continue;
+                };
+                scan.sensor = id;
+                if let Some((a, b)) = span {
+                    progress(scan.header_stamp.secs_since(a) / b.secs_since(a).max(1e-9));
+                }
+                sync.push_lidar(scan, reporter);
+            }
+        }
+        pipeline.timings.sync_s += clock.lap();
+        while let Some(sweep) = sync.pop_ready(reporter) {
+            pipeline.timings.sync_s += clock.lap();
+            pipeline.process(sweep, reporter)?;
+            clock.lap();
+            if options
+                .max_sweeps
+                .is_some_and(|m| pipeline.frames.len() >= m)
+            {
+                reporter.extend(decode_reporter);
+                return Ok(pipeline.finish(reporter));
+            }
+        }
+    }
+    for sweep in sync.finish(reporter) {
+        pipeline.process(sweep, reporter)?;
+    }
+    reporter.extend(decode_reporter);
+    Ok(pipeline.finish(reporter))
+}
+
+/// The stateful per-sweep part of a run.
+struct Pipeline<'a> {
+    config: &'a Config,
+    rig: Rig,
+    motion: MotionModel,
+    local_map: LocalMap,
+    keyframes: KeyframeSelector,
+    map: GlobalMap,
+    trajectory: Vec<(Stamp, Pose)>,
+    frames: Vec<FrameReport>,
+    timings: StageTimings,
+}
+
+impl<'a> Pipeline<'a> {
+    fn new(rig: Rig, config: &'a Config, motion: MotionModel) -> Self {
+        Pipeline {
+            config,
+            motion,
+            local_map: LocalMap::new(&config.local_map),
+            keyframes: KeyframeSelector::new(&config.keyframes),
+            map: GlobalMap::new(&config.map),
+            trajectory: Vec::new(),
+            frames: Vec::new(),
+            timings: StageTimings::default(),
+            rig,
+        }
+    }
+
+    /// One sweep (paper Fig. 2, left to right).
+    fn process(&mut self, mut sweep: Sweep, reporter: &mut Reporter) -> Result<()> {
+        let mut clock = Stopwatch::start();
+        let prediction = self.motion.predict(&sweep, &self.config.deskew)?;
+        self.deskew(&mut sweep, &prediction);
+        self.timings.deskew_s += clock.lap();
+        let features = self.extract(&sweep);
+        self.timings.features_s += clock.lap();
+        let frame = merge_features(&features, &self.rig, sweep.end, &self.config.merge)?;
+        report_bad_frames(&frame, &self.rig, reporter);
+        self.timings.merge_s += clock.lap();
+        let estimate = self.register(&frame, &prediction);
+        self.motion
+            .correct(&sweep, &prediction, &estimate.world_from_body);
+        self.timings.odometry_s += clock.lap();
+        let keyframe = self.update_maps(&sweep, &frame, &estimate);
+        self.timings.mapping_s += clock.lap();
+        self.record(&sweep, &features, &frame, &estimate, keyframe, reporter);
+        Ok(())
+    }
+
+    fn deskew(&self, sweep: &mut Sweep, prediction: &Prediction) {
+        for sp in &mut sweep.lidars {
+            if let Some(lidar) = self.rig.lidar(sp.sensor) {
+                deskew_points(&mut sp.points, &lidar.body_from_lidar, &prediction.motion);
+            }
+        }
+    }
+
+    /// Features of every LiDAR in its own frame (in parallel over LiDARs, collected in order).
+    fn extract(&self, sweep: &Sweep) -> Vec<FeatureSet> {
+        sweep
+            .lidars
+            .par_iter()
+            .filter_map(|sp| {
+                let lidar = self.rig.lidar(sp.sensor)?;
+                Some(extract_features(
+                    sp.sensor,
+                    lidar.kind,
+                    &sp.points,
+                    &self.config.features,
+                ))
+            })
+            .collect()
+    }
+
+    /// Scan-to-map against the local map; the first sweep only seeds the map.
+    fn register(&self, frame: &MergedFrame, prediction: &Prediction) -> ScanToMapResult {
+        if self.local_map.is_empty() {
+            return unmatched(prediction.world_from_body);
+        }
+        scan_to_map(
+            frame,
+            &self.local_map,
+            &prediction.world_from_body,
+            &self.config.scan_to_map,
+        )
+    }
+
+    /// Keyframe decision; a keyframe feeds the local map and the global map.
+    fn update_maps(&mut self, sweep: &Sweep, frame: &MergedFrame, est: &ScanToMapResult) -> bool {
+        let lost = !self.local_map.is_empty() && est.num_edge_matches + est.num_plane_matches == 0;
+        if lost {
+            return false;
+        }
+        let keyframe = self
+            .keyframes
+            .offer(sweep.end, &est.world_from_body)
+            .is_some();
+        if keyframe {
+            self.local_map.insert(&est.world_from_body, frame);
+            self.map
+                .add_keyframe(sweep, &self.rig, &est.world_from_body);
+        }
+        keyframe
+    }
+
+    fn record(
+        &mut self,
+        sweep: &Sweep,
+        features: &[FeatureSet],
+        frame: &MergedFrame,
+        est: &ScanToMapResult,
+        keyframe: bool,
+        reporter: &mut Reporter,
+    ) {
+        let first = self.frames.is_empty();
+        let report = FrameReport::new(sweep, features, frame, est, keyframe, first);
+        if report.degenerate {
+            reporter.warn(
+                "degenerate",
+                None,
+                Some(sweep.end),
+                format!(
+                    "LiDAR constraints are degenerate in {} direction(s) (min eigenvalue {:.2e}); \
+                     those directions follow the motion prediction",
+                    est.degenerate_directions, est.min_eigenvalue
+                ),
+            );
+        }
+        if report.lost {
+            reporter.warn(
+                "lost",
+                None,
+                Some(sweep.end),
+                "no map correspondences: the pose is the motion prediction only",
+            );
+        }
+        self.trajectory.push((sweep.end, est.world_from_body));
+        self.frames.push(report);
+    }
+
+    fn finish(self, _reporter: &mut Reporter) -> RunOutput {
+        let status = RunStatus::from_frames(&self.frames);
+        RunOutput {
+            rig: self.rig,
+            trajectory: self.trajectory,
+            map: self.map,
+            frames: self.frames,
+            timings: self.timings,
+            status,
+        }
+    }
+}
+
+/// The rig restricted to `options.lidars`, and the map from stream sensor ids to the new ids.
+fn select_lidars(rig: &Rig, options: &RunOptions) -> Result<(Rig, Vec<Option<SensorId>>)> {
+    if let Some(names) = &options.lidars {
+        for n in names {
+            if rig.lidar_by_name(n).is_none() {
+                let known: Vec<&str> = rig.lidars.iter().map(|l| l.name.as_str()).collect();
+                return Err(Error::Input(format!(
+                    "--lidars names `{n}`, which is not a LiDAR of the rig (known: {})",
+                    known.join(", ")
+                )));
+            }
+        }
+    }
+    let keep = |l: &LidarCalib| options.lidars.as_ref().is_none_or(|n| n.contains(&l.name));
+    let mut out = rig.clone();
+    out.lidars.clear();
+    let mut id_map = vec![None; rig.lidars.len()];
+    for l in rig.lidars.iter().filter(|l| keep(l)) {
+        let id = SensorId(out.lidars.len() as u8);
+        if let Some(slot) = id_map.get_mut(l.id.0 as usize) {
+            *slot = Some(id);
+        }
+        out.lidars.push(LidarCalib { id, ..l.clone() });
+    }
+    if out.lidars.is_empty() {
+        return Err(Error::Input("no LiDAR to run with".into()));
+    }
+    if options.no_imu {
+        out.imu = None;
+    }
+    Ok((out, id_map))
+}
+
+/// IMU model from the quiet start of the recording, or constant velocity without an IMU.
+fn motion_model(
+    stream: &SensorStream,
+    rig: &Rig,
+    config: &Config,
+    options: &RunOptions,
+    reporter: &mut Reporter,
+) -> Result<MotionModel> {
+    let Some(calib) = rig.imu.as_ref().filter(|_| !options.no_imu) else {
+        if !options.no_imu {
+            reporter.warn(
+                "no_imu",
+                None,
+                None,
+                "no IMU topic: running LiDAR-only with a constant-velocity motion model",
+            );
+        }
+        return Ok(MotionModel::constant_velocity());
+    };
+    let samples = leading_imu(stream, config.imu_init.search_s, reporter)?;
+    if samples.is_empty() {
+        reporter.warn(
+            "no_imu",
+            Some(&calib.topic),
+            None,
+            "the IMU topic has no valid samples: running LiDAR-only (constant velocity)",
+        );
+        return Ok(MotionModel::constant_velocity());
+    }
+    let init = initialize(&samples, calib, &config.imu_init).map_err(|e| {
+        Error::Input(format!(
+            "{}: topic {}: IMU initialization failed: {e}",
+            stream.source().path().display(),
+            calib.topic
+        ))
+    })?;
+    if !init.still {
+        reporter.warn(
+            "imu_init_not_still",
+            Some(&calib.topic),
+            Some(init.window_start),
+            format!(
+                "the quietest second of the start moves (gyro std {:.4} rad/s, accel std {:.3} \
+                 m/s^2): gravity and gyro bias may be off",
+                init.gyro_std_rad_s, init.accel_std_m_s2
+            ),
+        );
+    }
+    Ok(MotionModel::inertial(calib, &init))
+}
+
+/// The IMU samples of the first `search_s` seconds (a separate pass over the IMU topic only).
+fn leading_imu(
+    stream: &SensorStream,
+    search_s: f64,
+    reporter: &mut Reporter,
+) -> Result<Vec<ImuSample>> {
+    let mut out: Vec<ImuSample> = Vec::new();
+    let Some(topic) = stream.resolved().imu_topic else {
+        return Ok(out);
+    };
+    let Some(info) = stream.source().topics().get(topic) else {
+        return Ok(out);
+    };
+    for m in stream.source().messages(&[topic]) {
+        let m = m?;
+        let s = match decode::decode_imu(&m.data, &info.type_name, &info.encoding) {
+            Ok(s) => s,
+            Err(e) => {
+                reporter.warn(
+                    "decode_failed",
+                    Some(&info.name),
+                    Some(m.log_time),
+                    e.to_string(),
+                );
+                continue;
+            }
+        };
+        if out.first().is_some_and(|f| s.t.secs_since(f.t) > search_s) {
+            break;
+        }
+        if out.last().is_none_or(|l| s.t > l.t) {
+            out.push(s);
+        }
+    }
+    Ok(out)
+}
+
+/// The result of a sweep that had nothing to match against: the prediction, unmatched.
+fn unmatched(world_from_body: Pose) -> ScanToMapResult {
+    ScanToMapResult {
+        world_from_body,
+        iterations: 0,
+        converged: false,
+        num_edge_matches: 0,
+        num_plane_matches: 0,
+        num_gated: 0,
+        gate_m: 0.0,
+        rmse_m: 0.0,
+        degenerate: false,
+        min_eigenvalue: 0.0,
+        degenerate_directions: 0,
+        hessian: nalgebra::Matrix6::zeros(),
+    }
+}
+
+/// First and last log time over all topics.
+fn stream_span(stream: &SensorStream) -> Option<(Stamp, Stamp)> {
+    let topics = stream.source().topics();
+    let a = topics.iter().filter_map(|t| t.first_time).min()?;
+    let b = topics.iter().filter_map(|t| t.last_time).max()?;
+    Some((a, b))
+}

@@ -1,0 +1,216 @@
+//! The motion model between sweeps: the IMU-propagated prediction of the next body pose (the
+//! paper's eq. 8) and the per-point motion table used to deskew the sweep. Without an IMU it
+//! falls back to constant velocity.
+//!
+//! After each sweep the model is told the corrected pose; the velocity at the sweep end is then
+//! recovered from the two corrected positions and the preintegrated IMU deltas:
+//! `v_i = (p_j - p_i - g dt^2 / 2 - R_i dp) / dt`, `v_j = v_i + g dt + R_i dv`.
+
+use crate::calib::ImuCalib;
+use crate::decode::ImuSample;
+use crate::deskew::{DeskewMode, DeskewParams, MotionTable};
+use crate::error::Result;
+use crate::geom::Pose;
+use crate::imu::{
+    Bias, ImuInit, ImuMeasurement, ImuState, ImuTrack, Preintegration, gravity_world,
+    to_measurements,
+};
+use crate::sync::Sweep;
+use crate::time::Stamp;
+use nalgebra::Vector3;
+
+/// The prediction for one sweep.
+#[derive(Clone, Debug)]
+pub struct Prediction {
+    /// Predicted body pose at the sweep end.
+    pub world_from_body: Pose,
+    /// `end_from_body(t)` for every point time of the sweep.
+    pub motion: MotionTable,
+    /// IMU samples converted to SI body-frame measurements for this sweep.
+    pub imu: Vec<ImuMeasurement>,
+}
+
+/// Inertial or constant-velocity motion model.
+#[derive(Clone, Debug)]
+pub enum MotionModel {
+    Inertial(Box<Inertial>),
+    ConstantVelocity(ConstantVelocity),
+}
+
+#[derive(Clone, Debug)]
+pub struct Inertial {
+    calib: ImuCalib,
+    accel_scale: f64,
+    gravity: Vector3<f64>,
+    /// State at the end of the previous sweep (None before the first sweep).
+    state: Option<(Stamp, ImuState)>,
+    initial: ImuState,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct ConstantVelocity {
+    /// (time, pose) of the last two sweeps.
+    last: Option<(Stamp, Pose)>,
+    /// Body motion per second, as (rotation vector, translation) in the previous body frame.
+    rate: Option<(Vector3<f64>, Vector3<f64>)>,
+}
+
+impl MotionModel {
+    /// IMU model from an initialization (gravity-aligned start, biases, unit scale).
+    pub fn inertial(calib: &ImuCalib, init: &ImuInit) -> MotionModel {
+        let initial = ImuState {
+            world_from_body: Pose::from_parts(Default::default(), init.world_from_body),
+            v_world: Vector3::zeros(),
+            bias: init.bias,
+        };
+        MotionModel::Inertial(Box::new(Inertial {
+            calib: calib.clone(),
+            accel_scale: init.accel_scale,
+            gravity: gravity_world(calib.gravity_m_s2),
+            state: None,
+            initial,
+        }))
+    }
+
+    pub fn constant_velocity() -> MotionModel {
+        MotionModel::ConstantVelocity(ConstantVelocity::default())
+    }
+
+    /// Predicts the pose at the sweep end and the deskew table of the sweep.
+    pub fn predict(&self, sweep: &Sweep, params: &DeskewParams) -> Result<Prediction> {
+        match self {
+            MotionModel::Inertial(m) => m.predict(sweep, params),
+            MotionModel::ConstantVelocity(m) => Ok(m.predict(sweep, params)),
+        }
+    }
+
+    /// Takes the corrected pose of the sweep that was just predicted.
+    pub fn correct(&mut self, sweep: &Sweep, prediction: &Prediction, world_from_body: &Pose) {
+        match self {
+            MotionModel::Inertial(m) => m.correct(sweep, prediction, world_from_body),
+            MotionModel::ConstantVelocity(m) => m.correct(sweep.end, world_from_body),
+        }
+    }
+
+    /// Current velocity estimate (world frame), when the model has one.
+    pub fn velocity(&self) -> Option<Vector3<f64>> {
+        match self {
+            MotionModel::Inertial(m) => m.state.map(|(_, s)| s.v_world),
+            MotionModel::ConstantVelocity(_) => None,
+        }
+    }
+
+    /// Current bias estimate, when the model has one.
+    pub fn bias(&self) -> Option<Bias> {
+        match self {
+            MotionModel::Inertial(m) => Some(m.state.map_or(m.initial.bias, |(_, s)| s.bias)),
+            MotionModel::ConstantVelocity(_) => None,
+        }
+    }
+}
+
+impl Inertial {
+    fn start_state(&self, sweep: &Sweep) -> (Stamp, ImuState) {
+        self.state.unwrap_or((sweep.start, self.initial))
+    }
+
+    fn measurements(&self, samples: &[ImuSample]) -> Vec<ImuMeasurement> {
+        to_measurements(samples, &self.calib, self.accel_scale).0
+    }
+
+    fn predict(&self, sweep: &Sweep, params: &DeskewParams) -> Result<Prediction> {
+        let imu = self.measurements(&sweep.imu);
+        let (t0, state) = self.start_state(sweep);
+        let t_begin = t0.min(sweep.start);
+        let track = ImuTrack::new(&imu, t0, sweep.end, &state, self.gravity)?;
+        let world_from_end = track.world_from_body(sweep.end);
+        let motion = match params.mode {
+            DeskewMode::Off => MotionTable::identity(sweep.end),
+            _ => MotionTable::from_fn(t_begin, sweep.end, params.table_step_s, |t| {
+                world_from_end.inverse() * track.world_from_body(t)
+            }),
+        };
+        Ok(Prediction {
+            world_from_body: world_from_end,
+            motion,
+            imu,
+        })
+    }
+
+    fn correct(&mut self, sweep: &Sweep, prediction: &Prediction, corrected: &Pose) {
+        let (t0, prev) = self.start_state(sweep);
+        let dt = sweep.end.secs_since(t0);
+        let pre = Preintegration::from_measurements(
+            &prediction.imu,
+            t0,
+            sweep.end,
+            prev.bias,
+            self.calib.noise,
+        );
+        let v_end = match pre {
+            Ok(pre) if dt > 1e-3 && self.state.is_some() => {
+                let d = pre.delta();
+                let r_i = prev.world_from_body.rotation;
+                let p_i = prev.world_from_body.translation.vector;
+                let p_j = corrected.translation.vector;
+                let v_i = (p_j - p_i - 0.5 * self.gravity * dt * dt - r_i * d.position) / dt;
+                v_i + self.gravity * dt + r_i * d.velocity
+            }
+            // First sweep: the platform starts at rest (the initializer checked it).
+            _ => prev.v_world,
+        };
+        self.state = Some((
+            sweep.end,
+            ImuState {
+                world_from_body: *corrected,
+                v_world: v_end,
+                bias: prev.bias,
+            },
+        ));
+    }
+}
+
+impl ConstantVelocity {
+    fn predict(&self, sweep: &Sweep, params: &DeskewParams) -> Prediction {
+        let Some((t_last, last)) = self.last else {
+            return Prediction {
+                world_from_body: Pose::identity(),
+                motion: MotionTable::identity(sweep.end),
+                imu: Vec::new(),
+            };
+        };
+        let (w, v) = self.rate.unwrap_or_default();
+        let delta = |secs: f64| {
+            Pose::from_parts(
+                (v * secs).into(),
+                nalgebra::UnitQuaternion::from_scaled_axis(w * secs),
+            )
+        };
+        let world_from_end = last * delta(sweep.end.secs_since(t_last));
+        let motion = match params.mode {
+            DeskewMode::Off => MotionTable::identity(sweep.end),
+            _ => MotionTable::constant_velocity(
+                sweep.start,
+                sweep.end,
+                &delta(sweep.duration_s()),
+                params.table_step_s,
+            ),
+        };
+        Prediction {
+            world_from_body: world_from_end,
+            motion,
+            imu: Vec::new(),
+        }
+    }
+
+    fn correct(&mut self, t: Stamp, corrected: &Pose) {
+        if let Some((t_last, last)) = self.last {
+            let dt = t.secs_since(t_last);
+            if dt > 1e-4 {
+                let d = last.inverse() * corrected;
+                self.rate = Some((d.rotation.scaled_axis() / dt, d.translation.vector / dt));
+            }
+        }
+        self.last = Some((t, *corrected));
+    }
+}
