@@ -2,7 +2,7 @@
 //! per-sector caps. See the parent module docs for the method.
 
 use super::FeatureLabel;
-use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 /// The per-channel thresholds, shared by both LiDAR kinds (built from their params).
 #[derive(Clone, Debug)]
@@ -49,10 +49,11 @@ pub(crate) struct PointEval {
     pub plane_score: Option<f64>,
 }
 
-/// Running sums for O(1) window scatter matrices.
+/// Running sums for O(1) window scatter matrices, and the positions for chord directions.
 struct Prefix {
     s1: Vec<Vector3<f64>>,
     s2: Vec<Matrix3<f64>>,
+    p: Vec<Vector3<f64>>,
 }
 
 impl Prefix {
@@ -71,26 +72,43 @@ impl Prefix {
             s1.push(a);
             s2.push(b);
         }
-        Prefix { s1, s2 }
+        let p = pts.iter().map(|c| c.p).collect();
+        Prefix { s1, s2, p }
     }
 
-    /// Eigen-analysis of points `lo..=hi`. `None` if degenerate (all points equal).
+    /// Scatter eigenvalues of points `lo..=hi` (closed form) and the chord direction from the
+    /// first to the last point (the principal direction of a straight run, and a stable
+    /// "along the scan" direction for the grazing test of a bent one). `None` if degenerate.
     fn line_fit(&self, lo: usize, hi: usize) -> Option<Fit> {
         let n = (hi + 1).checked_sub(lo)? as f64;
         let m1 = (self.s1.get(hi + 1)? - self.s1.get(lo)?) / n;
         let m2 = (self.s2.get(hi + 1)? - self.s2.get(lo)?) / n;
-        let cov = m2 - m1 * m1.transpose();
-        let eig = SymmetricEigen::new(cov);
-        let mut order = [0usize, 1, 2];
-        order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-        let l1 = eig.eigenvalues[order[0]];
-        let l2 = eig.eigenvalues[order[1]].max(0.0);
-        (l1 > 0.0).then(|| Fit {
+        let [l1, l2, _] = sym3_eigenvalues(&(m2 - m1 * m1.transpose()));
+        let dir = (self.p.get(hi)? - self.p.get(lo)?).try_normalize(1e-12)?;
+        (l1 > 0.0).then_some(Fit {
             l1,
-            l2,
-            dir: eig.eigenvectors.column(order[0]).into_owned(),
+            l2: l2.max(0.0),
+            dir,
         })
     }
+}
+
+/// Eigenvalues of a symmetric 3x3 matrix, descending (trigonometric closed form; absolute error
+/// about 1e-8 of the largest, far below the straightness thresholds).
+fn sym3_eigenvalues(a: &Matrix3<f64>) -> [f64; 3] {
+    let p1 = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
+    let q = a.trace() / 3.0;
+    let p2 = (a[(0, 0)] - q).powi(2) + (a[(1, 1)] - q).powi(2) + (a[(2, 2)] - q).powi(2) + 2.0 * p1;
+    if p2 <= 0.0 {
+        return [q, q, q];
+    }
+    let p = (p2 / 6.0).sqrt();
+    let b = (a - Matrix3::identity() * q) / p;
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    let e1 = q + 2.0 * p * phi.cos();
+    let e3 = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    [e1, 3.0 * q - e1 - e3, e3]
 }
 
 /// Largest two scatter eigenvalues of a run of points and its principal direction.
@@ -369,4 +387,31 @@ fn select_sector(
             .take(cfg.max_planes_per_sector)
             .map(|(_, i)| i),
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closed_form_eigenvalues_match_nalgebra() {
+        let m = Matrix3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 0.01);
+        let mut want: Vec<f64> = nalgebra::SymmetricEigen::new(m)
+            .eigenvalues
+            .iter()
+            .copied()
+            .collect();
+        want.sort_by(|a, b| b.total_cmp(a));
+        let got = sym3_eigenvalues(&m);
+        for (g, w) in got.iter().zip(&want) {
+            assert!((g - w).abs() < 1e-12, "{got:?} vs {want:?}");
+        }
+        // a straight run: one eigenvalue, two (near) zeros
+        let line = Vector3::new(1.0, 2.0, 3.0);
+        let e = sym3_eigenvalues(&(line * line.transpose()));
+        assert!(
+            (e[0] - 14.0).abs() < 1e-9 && e[1].abs() < 1e-6 && e[2].abs() < 1e-6,
+            "{e:?}"
+        );
+    }
 }

@@ -286,7 +286,9 @@ fn solid_state_flat_wall_gives_planes_and_no_line_edges() {
     )];
     let f = solid(&livox_scan(&scene, 6, 4000));
     assert_eq!(f.stats.lines, 0, "pattern turn-arounds taken for edges");
-    assert!(f.planes.len() > 5000, "{} planes", f.planes.len());
+    // every sector of every line fills its plane cap
+    let ss = FeatureParams::default().solid_state;
+    assert_eq!(f.planes.len(), 6 * ss.sectors * ss.max_planes_per_sector);
     assert!(f.planes.iter().all(|p| (p.xyz.x - 6.0).abs() < 1e-3));
 }
 

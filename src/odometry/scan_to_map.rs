@@ -100,7 +100,8 @@ pub struct ScanToMapResult {
     pub iterations: usize,
     /// The step fell below the convergence bounds (false: iteration cap or too few matches).
     pub converged: bool,
-    /// Matches at the final pose (within the outlier gate).
+    /// Matches at the final pose (within the outlier gate). When converged, these and the
+    /// Hessian come from the last iteration, whose step was below the convergence bounds.
     pub num_edge_matches: usize,
     pub num_plane_matches: usize,
     /// Matches rejected by the outlier gate at the final pose.
@@ -183,13 +184,14 @@ pub fn scan_to_map(
     let scale = rms_range(frame);
     let mut pose = *prediction;
     let mut max_d = params.max_corr_dist_start_m.max(params.max_corr_dist_end_m);
-    let (mut iterations, mut converged, mut gate) = (0, false, f64::INFINITY);
+    let (mut iterations, mut gate, mut last) = (0, f64::INFINITY, None);
     while iterations < params.max_iterations {
         let mut ne = linearize(frame, map, &pose, max_d, gate, params);
         if ne.matches() < params.min_matches.max(6) {
             break;
         }
         iterations += 1;
+        let used_gate = gate;
         gate = ne.next_gate(params);
         let (delta, _, _) = remapped_step(&ne, scale, params.degenerate_eigenvalue);
         pose = retract(&pose, &delta);
@@ -197,7 +199,8 @@ pub fn scan_to_map(
         let small = delta.fixed_rows::<3>(0).norm() < params.converge_rotation_rad
             && delta.fixed_rows::<3>(3).norm() < params.converge_translation_m;
         if at_end && small {
-            converged = true;
+            // The step is below the bounds: this linearization describes the final pose.
+            last = Some((ne, used_gate));
             break;
         }
         max_d = (max_d * params.corr_dist_shrink).max(params.max_corr_dist_end_m);
@@ -205,18 +208,19 @@ pub fn scan_to_map(
     let solve = Solve {
         pose,
         iterations,
-        converged,
         gate,
+        last,
     };
     finish(frame, map, solve, scale, params)
 }
 
-/// State at the end of the iterations.
+/// State at the end of the iterations; `last` is the converged iteration's linearization and
+/// its gate (absent when the iterations stopped without converging).
 struct Solve {
     pose: Pose,
     iterations: usize,
-    converged: bool,
     gate: f64,
+    last: Option<(Normal, f64)>,
 }
 
 fn finish(
@@ -229,10 +233,14 @@ fn finish(
     let Solve {
         pose,
         iterations,
-        converged,
         gate,
+        last,
     } = solve;
-    let ne = linearize(frame, map, &pose, params.max_corr_dist_end_m, gate, params);
+    let converged = last.is_some();
+    let (ne, gate) = last.unwrap_or_else(|| {
+        let ne = linearize(frame, map, &pose, params.max_corr_dist_end_m, gate, params);
+        (ne, gate)
+    });
     let (_, min_eig, n_degenerate) = remapped_step(&ne, scale, params.degenerate_eigenvalue);
     let n = ne.matches();
     ScanToMapResult {
