@@ -17,7 +17,7 @@ fn main() {
 
 #[divan::bench]
 fn vlp16_sweep(bencher: divan::Bencher) {
-    let pts = common::vlp16(&common::hall(), &at(1.0, -3.0));
+    let pts = common::vlp16(&common::hall(), &at(1.0, -3.0), 0.03);
     let params = FeatureParams::default();
     bencher.bench(|| {
         extract_features(
@@ -31,7 +31,7 @@ fn vlp16_sweep(bencher: divan::Bencher) {
 
 #[divan::bench]
 fn livox_sweep(bencher: divan::Bencher) {
-    let pts = common::livox(&common::hall(), &at(1.0, -3.0));
+    let pts = common::livox(&common::hall(), &at(1.0, -3.0), 0.02);
     let params = FeatureParams::default();
     bencher.bench(|| {
         extract_features(

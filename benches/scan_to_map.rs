@@ -83,7 +83,10 @@ fn big_map_frame() -> MergedFrame {
 /// Raw VLP-16 and Livox sweeps at the sensor origin (both LiDARs at the body origin).
 fn sweeps(origin: &Pose) -> (Vec<LidarPoint>, Vec<LidarPoint>) {
     let scene = common::hall();
-    (common::vlp16(&scene, origin), common::livox(&scene, origin))
+    (
+        common::vlp16(&scene, origin, 0.03),
+        common::livox(&scene, origin, 0.02),
+    )
 }
 
 /// Features of both sweeps, merged into the body frame.

@@ -1,7 +1,8 @@
 //! Front end end to end on a synthetic hall: VLP-16 + Livox sweeps from a known trajectory
 //! (non-trivial extrinsics) -> features -> merge -> scan-to-map against the growing local map,
-//! with a constant-velocity prediction. No motion distortion (each sweep is taken at one pose):
-//! this checks the modules fit together and that drift stays small, not deskew.
+//! with a constant-velocity prediction. Realistic range noise (3 cm / 2 cm sigma) but no motion
+//! distortion (each sweep is taken at one pose): this checks the modules fit together and that
+//! drift stays small, not deskew.
 
 mod synthetic_scene;
 
@@ -13,6 +14,10 @@ use mmslam::odometry::{LocalMap, LocalMapParams, ScanToMapParams, scan_to_map};
 use mmslam::time::Stamp;
 use nalgebra::{Translation3, UnitQuaternion};
 use synthetic_scene as scene;
+
+/// Range noise of the simulated sensors (the figures of the real ones and of `mmsim`).
+const SIGMA_VLP16_M: f64 = 0.03;
+const SIGMA_LIVOX_M: f64 = 0.02;
 
 const RIG: &str = r#"
 [sensors.imu]
@@ -40,7 +45,7 @@ fn truth(k: usize) -> Pose {
 }
 
 #[test]
-fn two_lidar_odometry_over_twenty_sweeps_stays_within_five_millimetres() {
+fn two_lidar_odometry_with_sensor_noise_stays_within_15_mm_over_20_sweeps() {
     let rig = Rig::from_toml_str(RIG).unwrap();
     let hall = scene::hall();
     let fp = FeatureParams::default();
@@ -55,8 +60,8 @@ fn two_lidar_odometry_over_twenty_sweeps_stays_within_five_millimetres() {
             .map(|l| {
                 let world_from_lidar = truth(k) * l.body_from_lidar;
                 let pts = match l.kind {
-                    LidarKind::Spinning => scene::vlp16(&hall, &world_from_lidar),
-                    LidarKind::SolidState => scene::livox(&hall, &world_from_lidar),
+                    LidarKind::Spinning => scene::vlp16(&hall, &world_from_lidar, SIGMA_VLP16_M),
+                    LidarKind::SolidState => scene::livox(&hall, &world_from_lidar, SIGMA_LIVOX_M),
                 };
                 extract_features(l.id, l.kind, &pts, &fp)
             })
@@ -76,7 +81,7 @@ fn two_lidar_odometry_over_twenty_sweeps_stays_within_five_millimetres() {
         assert!(!res.degenerate && res.converged, "sweep {k}: {res:?}");
         let err = truth(k).inverse() * res.world_from_body;
         assert!(
-            err.translation.vector.norm() < 0.005 && err.rotation.angle().to_degrees() < 0.05,
+            err.translation.vector.norm() < 0.015 && err.rotation.angle().to_degrees() < 0.15,
             "sweep {k}: error {:.4} m, {:.4} deg",
             err.translation.vector.norm(),
             err.rotation.angle().to_degrees()

@@ -12,13 +12,15 @@ pub(crate) struct ChannelConfig {
     pub depth_jump_m: f64,
     pub depth_jump_ratio: f64,
     pub gap_ratio: f64,
-    pub half_window: usize,
+    pub min_half_window: usize,
+    pub max_half_window: usize,
+    pub arm_length_m: f64,
     pub plane_max_ratio: f64,
     pub arm_max_ratio: f64,
     pub edge_min_ratio: f64,
     pub edge_max_cos: f64,
     pub grazing_max_cos: f64,
-    /// Range noise (1 sigma) of the sensor: its square is added to the straightness bounds.
+    /// Range noise (1 sigma) of the sensor.
     pub noise_m: f64,
     pub occlusion_margin: usize,
     pub sectors: usize,
@@ -47,7 +49,16 @@ pub(crate) struct PointEval {
     pub label: Option<FeatureLabel>,
     /// Plane score (smaller = flatter) if the point is a plane.
     pub plane_score: Option<f64>,
+    /// Neighbours used on each side (adapted to the point spacing).
+    pub half: usize,
 }
+
+/// A run is straight if its RMS deviation from a line (sqrt of `l2`) stays within this many
+/// noise sigmas (plus the ratio term): a noisy straight run has `l2` about sigma^2.
+const STRAIGHT_SIGMAS: f64 = 1.5;
+/// A window is bent if its RMS deviation exceeds this many sigmas. A 90-degree corner with
+/// arms of length `a` has `l2 = a^2 / 24`: with sigma = 3 cm, arms of 0.4 m clear 2 sigma.
+const BENT_SIGMAS: f64 = 2.0;
 
 /// Running sums for O(1) window scatter matrices, and the positions for chord directions.
 struct Prefix {
@@ -120,23 +131,46 @@ struct Fit {
 }
 
 impl Fit {
-    /// Straight within `ratio` of the spread plus the sensor noise.
-    fn is_straight(&self, ratio: f64, noise_m: f64) -> bool {
-        self.l2 < ratio * self.l1 + noise_m * noise_m
+    /// Straight within `ratio` of the spread plus an RMS deviation of `dev_m`.
+    fn is_straight(&self, ratio: f64, dev_m: f64) -> bool {
+        self.l2 < ratio * self.l1 + dev_m * dev_m
     }
 }
 
 /// Analyses one channel in time order; one [`PointEval`] per point.
 pub(crate) fn analyze(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<PointEval> {
-    let mut ev = vec![PointEval::default(); pts.len()];
     let seg = segment_ids(pts, cfg);
+    let mut ev: Vec<PointEval> = (0..pts.len())
+        .map(|i| PointEval {
+            half: half_window(pts, &seg, i, cfg),
+            ..Default::default()
+        })
+        .collect();
     let prefix = Prefix::new(pts);
     mark_jumps(pts, &seg, &prefix, cfg, &mut ev);
     for i in 0..pts.len() {
         scatter_test(pts, &seg, &prefix, cfg, i, &mut ev);
     }
-    suppress_non_max_lines(&mut ev, cfg.half_window);
+    suppress_non_max_lines(&mut ev);
     ev
+}
+
+/// Neighbours per side so that an arm spans about `arm_length_m` (a fixed point count would
+/// span a few centimetres at short range, where range noise hides any corner).
+fn half_window(pts: &[ChannelPt], seg: &[usize], i: usize, cfg: &ChannelConfig) -> usize {
+    let gap = |a: usize, b: usize| -> Option<f64> {
+        (seg.get(a)? == seg.get(b)?).then_some((pts.get(a)?.p - pts.get(b)?.p).norm())
+    };
+    let steps: Vec<f64> = [i.checked_sub(1).and_then(|j| gap(j, i)), gap(i, i + 1)]
+        .into_iter()
+        .flatten()
+        .collect();
+    let spacing = steps.iter().sum::<f64>() / steps.len().max(1) as f64;
+    let lo = cfg.min_half_window.max(2);
+    if spacing <= 0.0 {
+        return lo;
+    }
+    ((cfg.arm_length_m / spacing).ceil() as usize).clamp(lo, cfg.max_half_window.max(lo))
 }
 
 /// Kind of discontinuity between consecutive points.
@@ -193,7 +227,8 @@ fn mark_jumps(
             (i + 1, i, false)
         };
         mark_occluded(seg, far, !dir_back, cfg.occlusion_margin, ev);
-        if let Some(arm) = arm_range(seg, near, cfg.half_window, dir_back)
+        let half = ev.get(near).map_or(cfg.min_half_window, |e| e.half);
+        if let Some(arm) = arm_range(seg, near, half, dir_back)
             && arm_is_clean(pts, prefix, arm, near, cfg)
             && let Some(e) = ev.get_mut(near)
         {
@@ -245,7 +280,8 @@ fn arm_is_clean(
     let Some(fit) = prefix.line_fit(lo, hi) else {
         return false;
     };
-    fit.is_straight(cfg.arm_max_ratio, cfg.noise_m) && !is_grazing(pts, at, &fit.dir, cfg)
+    fit.is_straight(cfg.arm_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m)
+        && !is_grazing(pts, at, &fit.dir, cfg)
 }
 
 fn is_grazing(pts: &[ChannelPt], at: usize, dir: &Vector3<f64>, cfg: &ChannelConfig) -> bool {
@@ -262,7 +298,9 @@ fn scatter_test(
     i: usize,
     ev: &mut [PointEval],
 ) {
-    let k = cfg.half_window;
+    let Some(k) = ev.get(i).map(|e| e.half) else {
+        return;
+    };
     let (Some(left), Some(right)) = (arm_range(seg, i, k, true), arm_range(seg, i, k, false))
     else {
         return;
@@ -278,11 +316,10 @@ fn scatter_test(
     if !e.usable || e.label.is_some() {
         return;
     }
-    // "Bent" must beat the noise clearly (2 sigma); "straight" allows 1 sigma.
-    let bent = !fit.is_straight(cfg.edge_min_ratio, 2.0 * cfg.noise_m);
+    let bent = !fit.is_straight(cfg.edge_min_ratio, BENT_SIGMAS * cfg.noise_m);
     if bent && is_corner(pts, prefix, left, right, i, cfg) {
         e.label = Some(FeatureLabel::Line);
-    } else if fit.is_straight(cfg.plane_max_ratio, cfg.noise_m) {
+    } else if fit.is_straight(cfg.plane_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m) {
         e.plane_score = Some(e.bend);
     }
 }
@@ -301,24 +338,24 @@ fn is_corner(
     ) else {
         return false;
     };
-    l.is_straight(cfg.arm_max_ratio, cfg.noise_m)
-        && r.is_straight(cfg.arm_max_ratio, cfg.noise_m)
+    l.is_straight(cfg.arm_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m)
+        && r.is_straight(cfg.arm_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m)
         && l.dir.dot(&r.dir).abs() < cfg.edge_max_cos
         && !is_grazing(pts, i, &l.dir, cfg)
         && !is_grazing(pts, i, &r.dir, cfg)
 }
 
-/// Keeps a line edge only where its bend is the largest among line edges within `half` points
+/// Keeps a line edge only where its bend is the largest among line edges within its window
 /// (ties go to the earlier point), so one corner crossing gives one edge per channel.
-fn suppress_non_max_lines(ev: &mut [PointEval], half: usize) {
+fn suppress_non_max_lines(ev: &mut [PointEval]) {
     let is_line = |e: &PointEval| e.label == Some(FeatureLabel::Line);
     let keep: Vec<bool> = (0..ev.len())
         .map(|i| {
             let Some(e) = ev.get(i).filter(|e| is_line(e)) else {
                 return false;
             };
-            let lo = i.saturating_sub(half);
-            let hi = (i + half).min(ev.len().saturating_sub(1));
+            let lo = i.saturating_sub(e.half);
+            let hi = (i + e.half).min(ev.len().saturating_sub(1));
             (lo..=hi).all(|j| {
                 ev.get(j)
                     .is_none_or(|o| !is_line(o) || o.bend < e.bend || (o.bend == e.bend && j >= i))

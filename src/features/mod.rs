@@ -19,7 +19,8 @@
 //!    points behind it is straight and not seen at grazing incidence. The far side is occluded:
 //!    its first `occlusion_margin` points are not features (the surface continues behind the
 //!    occluder, so its "end" there is not a real edge).
-//! 3. **Scatter test** over the `2 * half_window + 1` neighbours along the channel: with the
+//! 3. **Scatter test** over the `2k + 1` neighbours along the channel (`k` adapted so each arm
+//!    spans about `arm_length_m`, within `[min_half_window, max_half_window]`): with the
 //!    eigenvalues `l1 >= l2` of the scatter matrix, a straight window (`l2 < plane_max_ratio * l1`)
 //!    is a plane point (a plane cut by a scan line is locally straight); a bent window
 //!    (`l2 > edge_min_ratio * l1`) whose left and right arms are each straight and meet at an
@@ -36,8 +37,9 @@
 //! the line, but the trace itself curves at pattern turn-arounds, so "straight window" says
 //! nothing about planarity. Planes are instead decided by a 3D scatter test over the `knn`
 //! nearest points of the whole sweep (LiLi-OM's block idea without its fixed 6-line grid):
-//! `l3 < knn_plane_ratio * l2`. Line-edge candidates must also be non-planar in 3D
-//! (`l3 > knn_edge_min_ratio * l2`), which removes bends caused by the pattern on flat walls.
+//! `l3 < knn_plane_ratio * l2 + (1.5 noise)^2`. Line-edge candidates must also be non-planar
+//! over a wider neighbourhood (`l3 > knn_edge_min_ratio * l2 + (1.5 noise)^2`), which removes
+//! bends caused by the pattern on flat walls.
 //! The 3D search is the expensive step, so plane candidates are tested spread evenly over each
 //! sector only until its cap is reached.
 //!
@@ -118,8 +120,12 @@ pub struct SpinningParams {
     pub depth_jump_ratio: f64,
     /// A step longer than `gap_ratio * range` between neighbours splits a segment.
     pub gap_ratio: f64,
-    /// Neighbours on each side used by the scatter test.
-    pub half_window: usize,
+    /// Fewest neighbours on each side used by the scatter test.
+    pub min_half_window: usize,
+    /// Most neighbours on each side.
+    pub max_half_window: usize,
+    /// Target arm length of the scatter window (m): the neighbour count adapts to the spacing.
+    pub arm_length_m: f64,
     pub plane_max_ratio: f64,
     /// Max `l2/l1` of each arm of a line edge (arms must be straight).
     pub arm_max_ratio: f64,
@@ -128,7 +134,8 @@ pub struct SpinningParams {
     pub edge_max_cos: f64,
     /// Max |cos| between a local direction and the beam (0.966: incidence of at least 15 degrees).
     pub grazing_max_cos: f64,
-    /// Range noise of the sensor (1 sigma, m); added to the straightness bounds.
+    /// Range noise, 1 sigma (m; VLP-16 about 3 cm): "straight" allows 1.5 sigma of RMS
+    /// deviation from a line, "bent" needs more than 2 sigma.
     pub noise_m: f64,
     pub occlusion_margin: usize,
     pub sectors: usize,
@@ -144,13 +151,15 @@ impl Default for SpinningParams {
             depth_jump_m: 0.3,
             depth_jump_ratio: 0.03,
             gap_ratio: 0.05,
-            half_window: 5,
+            min_half_window: 5,
+            max_half_window: 40,
+            arm_length_m: 0.4,
             plane_max_ratio: 0.002,
             arm_max_ratio: 0.01,
             edge_min_ratio: 0.02,
             edge_max_cos: 0.866,
             grazing_max_cos: 0.966,
-            noise_m: 0.01,
+            noise_m: 0.03,
             occlusion_margin: 3,
             sectors: 6,
             max_edges_per_sector: 20,
@@ -168,23 +177,30 @@ pub struct SolidStateParams {
     pub depth_jump_m: f64,
     pub depth_jump_ratio: f64,
     pub gap_ratio: f64,
-    pub half_window: usize,
+    pub min_half_window: usize,
+    pub max_half_window: usize,
+    pub arm_length_m: f64,
     pub arm_max_ratio: f64,
     pub edge_min_ratio: f64,
     pub edge_max_cos: f64,
     pub grazing_max_cos: f64,
+    /// As for spinning LiDARs (Livox Horizon: about 2 cm).
     pub noise_m: f64,
     pub occlusion_margin: usize,
     pub sectors: usize,
     pub max_edges_per_sector: usize,
     pub max_planes_per_sector: usize,
-    /// Neighbours (whole sweep, 3D) for the plane test.
+    /// Neighbours (whole sweep, 3D) for the plane test: enough that their spread clearly
+    /// exceeds the range noise.
     pub knn: usize,
+    /// Neighbours for confirming a line edge as non-planar: wider, so that a corner's two faces
+    /// leave the plane by more than the noise (few candidates, so the cost is small).
+    pub knn_edge: usize,
     /// Neighbours farther than this (times range / 10 m, at least this) are not used.
     pub knn_max_dist_m: f64,
-    /// Plane if `l3 < knn_plane_ratio * l2` over the 3D neighbours.
+    /// Plane if `l3 < knn_plane_ratio * l2 + (1.5 noise)^2` over the `knn` neighbours.
     pub knn_plane_ratio: f64,
-    /// A line edge needs `l3 > knn_edge_min_ratio * l2` over the 3D neighbours.
+    /// A line edge needs `l3 > knn_edge_min_ratio * l2 + (1.5 noise)^2` over `knn_edge`.
     pub knn_edge_min_ratio: f64,
 }
 
@@ -196,20 +212,23 @@ impl Default for SolidStateParams {
             depth_jump_m: 0.3,
             depth_jump_ratio: 0.03,
             gap_ratio: 0.05,
-            half_window: 4,
+            min_half_window: 4,
+            max_half_window: 40,
+            arm_length_m: 0.3,
             arm_max_ratio: 0.01,
             edge_min_ratio: 0.02,
             edge_max_cos: 0.866,
             grazing_max_cos: 0.966,
-            noise_m: 0.01,
+            noise_m: 0.02,
             occlusion_margin: 3,
             sectors: 40,
             max_edges_per_sector: 10,
             max_planes_per_sector: 20,
-            knn: 8,
+            knn: 32,
+            knn_edge: 96,
             knn_max_dist_m: 0.5,
             knn_plane_ratio: 0.05,
-            knn_edge_min_ratio: 0.1,
+            knn_edge_min_ratio: 0.02,
         }
     }
 }
@@ -222,7 +241,9 @@ impl SpinningParams {
             depth_jump_m: self.depth_jump_m,
             depth_jump_ratio: self.depth_jump_ratio,
             gap_ratio: self.gap_ratio,
-            half_window: self.half_window.max(2),
+            min_half_window: self.min_half_window,
+            max_half_window: self.max_half_window,
+            arm_length_m: self.arm_length_m,
             plane_max_ratio: self.plane_max_ratio,
             arm_max_ratio: self.arm_max_ratio,
             edge_min_ratio: self.edge_min_ratio,
@@ -245,7 +266,9 @@ impl SolidStateParams {
             depth_jump_m: self.depth_jump_m,
             depth_jump_ratio: self.depth_jump_ratio,
             gap_ratio: self.gap_ratio,
-            half_window: self.half_window.max(2),
+            min_half_window: self.min_half_window,
+            max_half_window: self.max_half_window,
+            arm_length_m: self.arm_length_m,
             // Along-line straightness says nothing about planarity for a Livox trace.
             plane_max_ratio: f64::INFINITY,
             arm_max_ratio: self.arm_max_ratio,
@@ -338,11 +361,7 @@ impl Knn<'_> {
         let mut nb = Vec::new();
         for (c, e) in pts.iter().zip(ev.iter_mut()) {
             e.plane_score = None;
-            if e.label == Some(FeatureLabel::Line)
-                && self
-                    .flatness(c, &mut nb)
-                    .is_none_or(|r| r <= self.params.knn_edge_min_ratio)
-            {
+            if e.label == Some(FeatureLabel::Line) && !self.is_non_planar(c, &mut nb) {
                 e.label = None;
             }
         }
@@ -376,40 +395,44 @@ impl Knn<'_> {
             let (Some(c), Some(e)) = (pts.get(i), ev.get_mut(i)) else {
                 continue;
             };
-            if let Some(r) = self
-                .flatness(c, nb)
-                .filter(|&r| r < self.params.knn_plane_ratio)
-            {
-                e.plane_score = Some(r);
+            let Some([_, l2, l3]) = self.eigenvalues(c, self.params.knn, nb) else {
+                continue;
+            };
+            let noise2 = (1.5 * self.params.noise_m).powi(2);
+            if l2 > noise2 && l3 < self.params.knn_plane_ratio * l2 + noise2 {
+                e.plane_score = Some(l3 / l2);
                 accepted += 1;
             }
         }
     }
 
-    fn flatness(&self, c: &ChannelPt, nb: &mut Vec<Neighbour>) -> Option<f64> {
-        knn_flatness(c, self.index, self.all, self.params, nb)
+    /// A real corner spans two faces: its wider neighbourhood leaves the plane by clearly more
+    /// than the noise (a pattern turn-around on a flat wall does not).
+    fn is_non_planar(&self, c: &ChannelPt, nb: &mut Vec<Neighbour>) -> bool {
+        let noise2 = (1.5 * self.params.noise_m).powi(2);
+        self.eigenvalues(c, self.params.knn_edge, nb)
+            .is_some_and(|[_, l2, l3]| l3 > self.params.knn_edge_min_ratio * l2 + noise2)
     }
-}
 
-/// `l3 / l2` of the point's 3D neighbourhood, `None` if too few neighbours are close enough.
-fn knn_flatness(
-    c: &ChannelPt,
-    index: &KnnIndex,
-    all: &[[f64; 3]],
-    params: &SolidStateParams,
-    nb: &mut Vec<Neighbour>,
-) -> Option<f64> {
-    index.nearest(&[c.p.x, c.p.y, c.p.z], params.knn, nb);
-    let max_d = params.knn_max_dist_m * (c.range / 10.0).max(1.0);
-    let close = nb.iter().filter(|n| n.dist2 <= max_d * max_d);
-    let pts: Vec<Vector3<f64>> = close
-        .filter_map(|n| all.get(n.index).map(|a| Vector3::new(a[0], a[1], a[2])))
-        .collect();
-    if pts.len() < 5 {
-        return None;
+    /// Scatter eigenvalues (descending) of the point's `k` nearest neighbours in the sweep,
+    /// `None` if fewer than 5 are within the (range-scaled) distance bound.
+    fn eigenvalues(&self, c: &ChannelPt, k: usize, nb: &mut Vec<Neighbour>) -> Option<[f64; 3]> {
+        self.index.nearest(&[c.p.x, c.p.y, c.p.z], k, nb);
+        let max_d = self.params.knn_max_dist_m * (c.range / 10.0).max(1.0);
+        let pts: Vec<Vector3<f64>> = nb
+            .iter()
+            .filter(|n| n.dist2 <= max_d * max_d)
+            .filter_map(|n| {
+                self.all
+                    .get(n.index)
+                    .map(|a| Vector3::new(a[0], a[1], a[2]))
+            })
+            .collect();
+        if pts.len() < 5 {
+            return None;
+        }
+        scatter(pts.iter().copied()).map(|s| s.lambda)
     }
-    let s = scatter(pts.iter().copied())?;
-    (s.lambda[1] > 0.0).then(|| s.lambda[2] / s.lambda[1])
 }
 
 fn assemble(

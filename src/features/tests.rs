@@ -124,7 +124,8 @@ fn spinning(points: &[LidarPoint]) -> FeatureSet {
 #[test]
 fn corner_gives_line_edges_at_the_corner_and_planes_on_the_faces() {
     let scene = corner_scene();
-    for noise in [0.0, 0.01] {
+    // uniform +-5.2 cm along the beam = 3 cm sigma, the VLP-16 figure
+    for noise in [0.0, 0.052] {
         let pts = ring_scan(&scene, &[-6.0, -2.0, 2.0, 6.0], (10.0, 80.0, 0.2), noise);
         let f = spinning(&pts);
         let lines: Vec<_> = f
@@ -132,11 +133,13 @@ fn corner_gives_line_edges_at_the_corner_and_planes_on_the_faces() {
             .iter()
             .filter(|e| e.label == FeatureLabel::Line)
             .collect();
-        // one edge per ring, at the corner (4 cm at ~5.7 m range: < 3 beam steps)
+        // one edge per ring, at the corner: within 1.5 beam steps (2.8 cm each) without noise,
+        // 5 steps with 3 cm noise (the bend maximum wanders)
         assert_eq!(lines.len(), 4, "noise {noise}: {lines:?}");
+        let tol = if noise > 0.0 { 0.15 } else { 0.04 };
         for e in &lines {
             assert!(
-                dist_to_corner_line(&e.xyz) < 0.04,
+                dist_to_corner_line(&e.xyz) < tol,
                 "noise {noise}: edge at {:?}",
                 e.xyz
             );
@@ -153,13 +156,20 @@ fn corner_gives_line_edges_at_the_corner_and_planes_on_the_faces() {
                 .iter()
                 .map(|s| s.distance(&p.xyz))
                 .fold(f64::INFINITY, f64::min);
-            assert!(d < 0.011, "plane point off its face by {d}");
-            assert!(
-                dist_to_corner_line(&p.xyz) > 0.1,
-                "plane point at the corner {:?}",
-                p.xyz
-            );
+            assert!(d < noise + 1e-3, "plane point off its face by {d}");
         }
+        // none within 10 cm of the corner without noise; with 3 cm noise a slight bend near a
+        // window's end passes as straight, for a few points
+        let at_corner = f
+            .planes
+            .iter()
+            .filter(|p| dist_to_corner_line(&p.xyz) < 0.1)
+            .count();
+        let allowed = if noise > 0.0 { f.planes.len() / 50 } else { 0 };
+        assert!(
+            at_corner <= allowed,
+            "noise {noise}: {at_corner} plane points at the corner"
+        );
         assert!(f.planes.iter().all(|p| p.sensor == SensorId(1)));
     }
 }
@@ -211,7 +221,7 @@ fn grazing_plane_gives_no_edges_and_no_grazing_planes() {
         29.75,
         3.0,
     )];
-    for noise in [0.0, 0.01] {
+    for noise in [0.0, 0.052] {
         let pts = ring_scan(&scene, &[-3.0, 0.0, 3.0], (0.5, 80.0, 0.2), noise);
         let f = spinning(&pts);
         assert!(f.edges.is_empty(), "noise {noise}: {:?}", f.edges);
@@ -248,7 +258,8 @@ fn out_of_range_and_non_finite_points_are_dropped() {
 
 /// A Livox-like trace: `lines` lasers each following a Lissajous-like rosette in angle space,
 /// sampled in time order; FOV about +-35 deg azimuth, +-12 deg elevation.
-fn livox_scan(scene: &[Patch], lines: u16, samples: usize) -> Vec<LidarPoint> {
+fn livox_scan(scene: &[Patch], lines: u16, samples: usize, noise: f64) -> Vec<LidarPoint> {
+    let mut rng = Noise(9);
     let mut out = Vec::new();
     for l in 0..lines {
         let phase = l as f64 * 0.7;
@@ -259,7 +270,7 @@ fn livox_scan(scene: &[Patch], lines: u16, samples: usize) -> Vec<LidarPoint> {
                 * (2.0 * std::f64::consts::PI * 5.0 * s * 1.13 + 2.0 * phase).sin();
             let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
             if let Some(p) = cast(dir, scene) {
-                out.push(point(p, l, k as i64 * 10_000));
+                out.push(point(p + dir * (noise * rng.next()), l, k as i64 * 10_000));
             }
         }
     }
@@ -284,12 +295,27 @@ fn solid_state_flat_wall_gives_planes_and_no_line_edges() {
         20.0,
         20.0,
     )];
-    let f = solid(&livox_scan(&scene, 6, 4000));
-    assert_eq!(f.stats.lines, 0, "pattern turn-arounds taken for edges");
-    // every sector of every line fills its plane cap
-    let ss = FeatureParams::default().solid_state;
-    assert_eq!(f.planes.len(), 6 * ss.sectors * ss.max_planes_per_sector);
-    assert!(f.planes.iter().all(|p| (p.xyz.x - 6.0).abs() < 1e-3));
+    // uniform +-3.5 cm along the beam = 2 cm sigma, the Livox Horizon figure
+    for noise in [0.0, 0.035] {
+        let f = solid(&livox_scan(&scene, 6, 4000, noise));
+        assert_eq!(
+            f.stats.lines, 0,
+            "noise {noise}: pattern turn-arounds taken for edges"
+        );
+        // (nearly) every sector of every line fills its plane cap
+        let ss = FeatureParams::default().solid_state;
+        let full = 6 * ss.sectors * ss.max_planes_per_sector;
+        assert!(
+            f.planes.len() * 10 >= full * 9,
+            "noise {noise}: {} planes",
+            f.planes.len()
+        );
+        assert!(
+            f.planes
+                .iter()
+                .all(|p| (p.xyz.x - 6.0).abs() < noise + 1e-3)
+        );
+    }
 }
 
 #[test]
@@ -312,20 +338,30 @@ fn solid_state_corner_gives_edges_at_the_corner() {
             3.0,
         ),
     ];
-    let f = solid(&livox_scan(&scene, 6, 4000));
-    let lines: Vec<_> = f
-        .edges
-        .iter()
-        .filter(|e| e.label == FeatureLabel::Line)
-        .collect();
-    assert!(lines.len() >= 20, "only {} line edges", lines.len());
-    let near = lines.iter().filter(|e| e.xyz.y.abs() < 0.08).count();
-    assert!(
-        near * 10 >= lines.len() * 9,
-        "{near} of {} edges at the corner",
-        lines.len()
-    );
-    assert!(f.planes.len() > 3000, "{} planes", f.planes.len());
+    for noise in [0.0, 0.035] {
+        let f = solid(&livox_scan(&scene, 6, 4000, noise));
+        let lines: Vec<_> = f
+            .edges
+            .iter()
+            .filter(|e| e.label == FeatureLabel::Line)
+            .collect();
+        assert!(
+            lines.len() >= 20,
+            "noise {noise}: only {} line edges",
+            lines.len()
+        );
+        let near = lines.iter().filter(|e| e.xyz.y.abs() < 0.1).count();
+        assert!(
+            near * 10 >= lines.len() * 9,
+            "noise {noise}: {near} of {} edges at the corner",
+            lines.len()
+        );
+        assert!(
+            f.planes.len() > 3000,
+            "noise {noise}: {} planes",
+            f.planes.len()
+        );
+    }
 }
 
 #[test]

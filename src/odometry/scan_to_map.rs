@@ -81,8 +81,8 @@ impl Default for ScanToMapParams {
             corr_dist_shrink: 0.6,
             kernel: RobustKernel::Huber,
             kernel_scale_m: 0.1,
-            converge_rotation_rad: 1e-6,
-            converge_translation_m: 1e-5,
+            converge_rotation_rad: 1e-5,
+            converge_translation_m: 1e-4,
             min_matches: 30,
             degenerate_eigenvalue: 0.002,
             gate_sigmas: 3.0,
@@ -192,10 +192,10 @@ pub fn scan_to_map(
         }
         iterations += 1;
         let used_gate = gate;
+        let at_end = max_d <= params.max_corr_dist_end_m;
         gate = ne.next_gate(params);
         let (delta, _, _) = remapped_step(&ne, scale, params.degenerate_eigenvalue);
         pose = retract(&pose, &delta);
-        let at_end = max_d <= params.max_corr_dist_end_m;
         let small = delta.fixed_rows::<3>(0).norm() < params.converge_rotation_rad
             && delta.fixed_rows::<3>(3).norm() < params.converge_translation_m;
         if at_end && small {

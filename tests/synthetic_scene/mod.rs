@@ -105,8 +105,11 @@ fn lidar_point(p: Vector3<f64>, ring: u16, t_ns: i64) -> LidarPoint {
     }
 }
 
-/// VLP-16: 16 rings from -15 to +15 deg, 1800 azimuth steps (0.2 deg): 28 800 rays.
-pub fn vlp16(scene: &[Patch], world_from_sensor: &Pose) -> Vec<LidarPoint> {
+/// VLP-16: 16 rings from -15 to +15 deg, 1800 azimuth steps (0.2 deg): 28 800 rays. Range
+/// noise uniform with standard deviation `sigma_m` (0 for exact ranges).
+pub fn vlp16(scene: &[Patch], world_from_sensor: &Pose, sigma_m: f64) -> Vec<LidarPoint> {
+    let mut rng = Rng(5);
+    let a = sigma_m * 3f64.sqrt();
     let mut out = Vec::with_capacity(28_800);
     for k in 0..1800 {
         let az = (k as f64 * 0.2).to_radians();
@@ -114,6 +117,7 @@ pub fn vlp16(scene: &[Patch], world_from_sensor: &Pose) -> Vec<LidarPoint> {
             let el = (-15.0 + 2.0 * ring as f64).to_radians();
             let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
             if let Some(p) = cast(scene, world_from_sensor, &dir) {
+                let p = p + dir * (a * (2.0 * rng.next() - 1.0));
                 out.push(lidar_point(p, ring, k as i64 * 55_555));
             }
         }
@@ -122,8 +126,10 @@ pub fn vlp16(scene: &[Patch], world_from_sensor: &Pose) -> Vec<LidarPoint> {
 }
 
 /// Livox-Horizon-like: 6 lines, 4000 samples each (24 000 rays) on a rosette-like trace over
-/// +-40 deg azimuth and +-12 deg elevation.
-pub fn livox(scene: &[Patch], world_from_sensor: &Pose) -> Vec<LidarPoint> {
+/// +-40 deg azimuth and +-12 deg elevation; range noise as for [`vlp16`].
+pub fn livox(scene: &[Patch], world_from_sensor: &Pose, sigma_m: f64) -> Vec<LidarPoint> {
+    let mut rng = Rng(6);
+    let a = sigma_m * 3f64.sqrt();
     let mut out = Vec::with_capacity(24_000);
     let tau = std::f64::consts::TAU;
     for k in 0..4000 {
@@ -134,6 +140,7 @@ pub fn livox(scene: &[Patch], world_from_sensor: &Pose) -> Vec<LidarPoint> {
             let el = 12f64.to_radians() * (tau * 5.65 * s + 2.0 * ph).sin();
             let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
             if let Some(p) = cast(scene, world_from_sensor, &dir) {
+                let p = p + dir * (a * (2.0 * rng.next() - 1.0));
                 out.push(lidar_point(p, line, k as i64 * 25_000));
             }
         }
