@@ -100,3 +100,40 @@ fn two_lidar_odometry_with_sensor_noise_stays_within_15_mm_over_20_sweeps() {
         map.num_planes()
     );
 }
+
+#[test]
+fn livox_facing_a_close_wall_is_a_bad_frame_and_the_velodyne_alone_is_merged() {
+    let rig = Rig::from_toml_str(RIG).unwrap();
+    // a wall 1.5 m ahead of the Livox, filling its field of view, inside the hall
+    let mut hall = scene::hall();
+    hall.extend(scene::boxed([-9.0, -8.0, -1.5], [-8.8, 0.0, 6.5]));
+    let body = Pose::from_parts(
+        Translation3::new(-10.6, -4.0, 0.2),
+        UnitQuaternion::identity(),
+    );
+    let fp = FeatureParams::default();
+    let sets: Vec<_> = rig
+        .lidars
+        .iter()
+        .map(|l| {
+            let w = body * l.body_from_lidar;
+            let pts = match l.kind {
+                LidarKind::Spinning => scene::vlp16(&hall, &w, SIGMA_VLP16_M),
+                LidarKind::SolidState => scene::livox(&hall, &w, SIGMA_LIVOX_M),
+            };
+            extract_features(l.id, l.kind, &pts, &fp)
+        })
+        .collect();
+    let livox = rig.lidar_by_name("livox").unwrap().id;
+    let frame = merge_features(&sets, &rig, Stamp(0), &MergeParams::default()).unwrap();
+    assert_eq!(frame.bad_frames.len(), 1, "{:?}", frame.per_sensor);
+    assert_eq!(frame.bad_frames[0].sensor, livox);
+    assert!(
+        frame
+            .edges
+            .iter()
+            .chain(&frame.planes)
+            .all(|p| p.sensor != livox)
+    );
+    assert!(frame.planes.len() > 500, "{} planes", frame.planes.len());
+}
