@@ -12,7 +12,7 @@
 //! [`MergedFrame::bad_frames`]. The near cut applies to every LiDAR (the anchor cuts both). The
 //! anchor's extra gate on the IMU yaw rate is not applied here: deskew handles fast rotation.
 
-use crate::calib::{LidarKind, Rig, SensorId};
+use crate::calib::{LidarCalib, LidarKind, Rig, SensorId};
 use crate::error::{Error, Result};
 use crate::features::{FeaturePoint, FeatureSet};
 use crate::report::Reporter;
@@ -103,35 +103,40 @@ pub fn merge_features(
                 rig.lidars.len()
             ))
         })?;
-        let edges = near_cut(&set.edges, params.near_points_m);
-        let planes = near_cut(&set.planes, params.near_points_m);
-        let bad = params.reject_bad_frames
-            && lidar.kind == LidarKind::SolidState
-            && edges.len() < params.min_edges;
-        frame.per_sensor.push(SensorCounts {
-            sensor: set.sensor,
-            edges: edges.len(),
-            planes: planes.len(),
-            merged: !bad,
-        });
-        if bad {
-            frame.bad_frames.push(BadFrame {
-                sensor: set.sensor,
-                edges: edges.len(),
-                min_edges: params.min_edges,
-            });
-            continue;
-        }
-        let to_body = |mut p: FeaturePoint| {
-            p.xyz = lidar.body_from_lidar.transform_point(&p.xyz.into()).coords;
-            p
-        };
-        frame.edges.extend(edges.into_iter().map(to_body));
-        frame.planes.extend(planes.into_iter().map(to_body));
+        add_sensor(&mut frame, set, lidar, params);
     }
     frame.edges = voxel_downsample(&frame.edges, params.edge_leaf_m, |p| p.xyz);
     frame.planes = voxel_downsample(&frame.planes, params.plane_leaf_m, |p| p.xyz);
     Ok(frame)
+}
+
+/// Near cut, bad-frame check and body-frame transform of one LiDAR's features.
+fn add_sensor(frame: &mut MergedFrame, set: &FeatureSet, lidar: &LidarCalib, params: &MergeParams) {
+    let edges = near_cut(&set.edges, params.near_points_m);
+    let planes = near_cut(&set.planes, params.near_points_m);
+    let bad = params.reject_bad_frames
+        && lidar.kind == LidarKind::SolidState
+        && edges.len() < params.min_edges;
+    frame.per_sensor.push(SensorCounts {
+        sensor: set.sensor,
+        edges: edges.len(),
+        planes: planes.len(),
+        merged: !bad,
+    });
+    if bad {
+        frame.bad_frames.push(BadFrame {
+            sensor: set.sensor,
+            edges: edges.len(),
+            min_edges: params.min_edges,
+        });
+        return;
+    }
+    let to_body = |mut p: FeaturePoint| {
+        p.xyz = lidar.body_from_lidar.transform_point(&p.xyz.into()).coords;
+        p
+    };
+    frame.edges.extend(edges.into_iter().map(to_body));
+    frame.planes.extend(planes.into_iter().map(to_body));
 }
 
 fn near_cut(points: &[FeaturePoint], near_m: f64) -> Vec<FeaturePoint> {

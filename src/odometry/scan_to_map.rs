@@ -402,11 +402,7 @@ fn accumulate(
             continue;
         }
         let w = base_w * kernel_weight(params.kernel, params.kernel_scale_m, dist);
-        // J = A [-R [p]x, R]
-        let mut j = nalgebra::Matrix3x6::zeros();
-        j.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&(-t.a * rot * hat(&p)));
-        j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(t.a * rot));
+        let j = jacobian(&t.a, &rot, &p);
         ne.h += w * j.transpose() * j;
         ne.g += w * j.transpose() * r;
         ne.weight += w;
@@ -418,6 +414,15 @@ fn accumulate(
         }
     }
     ne
+}
+
+/// `d r / d [dtheta; dt] = A [-R [p]x, R]` for `r = A (R p + t - c)`.
+fn jacobian(a: &Matrix3<f64>, rot: &Matrix3<f64>, p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
+    let mut j = nalgebra::Matrix3x6::zeros();
+    j.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(-a * rot * hat(p)));
+    j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(a * rot));
+    j
 }
 
 /// IRLS weight of a residual with norm `r`.
