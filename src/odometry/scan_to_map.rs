@@ -8,11 +8,14 @@
 //! body point `p` mapped to `p_w = R p + t`: `d p_w / d dtheta = -R [p]x`, `d p_w / d dt = R`.
 //!
 //! Degeneracy: the 6x6 Gauss-Newton Hessian `H = sum w J^T J` is scaled so rotation is in metres
-//! at the frame's RMS range `L` (`H' = S^-1 H S^-1`, `S = diag(L, L, L, 1, 1, 1)`) and divided
-//! by the total weight, making its eigenvalues the fraction of unit-residual information per
-//! direction (0.1-0.3 in a box room; along a featureless corridor's axis about 1e-4, and about
-//! 5e-3 for the roll about that axis, whose lever arm is only the corridor's half-width against
-//! an RMS range of ~9 m: the default threshold 0.002 separates the two).
+//! at a lever arm `L = rotation_scale_m` (`H' = S^-1 H S^-1`, `S = diag(L, L, L, 1, 1, 1)`) and
+//! divided by the total weight, making its eigenvalues the fraction of unit-residual information
+//! per direction: 0.1-0.3 in a box room; along a featureless corridor's axis about 1e-4, and
+//! about 4e-3 for the roll about that axis (lever arm only the corridor's half-width); on
+//! simulator sweeps (`mmsim` office and hall, VLP-16 alone) the weakest direction, the roll,
+//! gave 4.6e-3. The default threshold 0.002 separates these. A fixed `L` keeps the measure
+//! independent of the room size (with `L` = the RMS range, 20 m in the hall, the same roll
+//! read 1.2e-3 and was flagged).
 //! Directions with eigenvalue below `degenerate_eigenvalue` get no update: the step is the
 //! pseudo-inverse solution restricted to the well-constrained eigenvectors, so the pose keeps
 //! the prediction along degenerate directions. The frame is then reported `degenerate`.
@@ -59,6 +62,9 @@ pub struct ScanToMapParams {
     pub min_matches: usize,
     /// Normalized Hessian eigenvalue below which a direction is degenerate (see module docs).
     pub degenerate_eigenvalue: f64,
+    /// Length `L` (m) that converts rotation into metres for the degeneracy test; 0 uses the
+    /// frame's RMS range instead.
+    pub rotation_scale_m: f64,
     /// Adaptive outlier gate: from the second iteration on, residuals larger than
     /// `gate_sigmas` robust standard deviations (1.4826 x median of the previous iteration's
     /// matched residuals) get no weight. Removes wrong matches near map corners, where a few
@@ -85,6 +91,7 @@ impl Default for ScanToMapParams {
             converge_translation_m: 1e-4,
             min_matches: 30,
             degenerate_eigenvalue: 0.002,
+            rotation_scale_m: 10.0,
             gate_sigmas: 3.0,
             gate_min_m: 0.01,
             edge_weight: 1.0,
@@ -181,7 +188,11 @@ pub fn scan_to_map(
     prediction: &Pose,
     params: &ScanToMapParams,
 ) -> ScanToMapResult {
-    let scale = rms_range(frame);
+    let scale = if params.rotation_scale_m > 0.0 {
+        params.rotation_scale_m
+    } else {
+        rms_range(frame)
+    };
     let mut pose = *prediction;
     let mut max_d = params.max_corr_dist_start_m.max(params.max_corr_dist_end_m);
     let (mut iterations, mut gate, mut last) = (0, f64::INFINITY, None);

@@ -195,7 +195,7 @@ fn room_scan_is_registered_within_a_millimetre() {
     assert!(dr < 0.01, "rotation error {dr} deg");
     assert!(res.converged && !res.degenerate, "{res:?}");
     assert!(
-        res.min_eigenvalue > 0.05,
+        res.min_eigenvalue > 0.02,
         "min eigenvalue {}",
         res.min_eigenvalue
     );
