@@ -22,6 +22,17 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// List a bag's topics (types, encodings, counts, rates, time span) and detected roles.
+    Topics {
+        /// MCAP file, ROS 1 .bag, ROS 2 bag folder or .db3 file.
+        bag: std::path::PathBuf,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Evaluate estimated trajectories against a ground truth (APE, RPE, end-to-end; agrees
+    /// with evo). Exit codes: 0 ok, 1 error, 3 a --max-* bound was crossed.
+    Eval(crate::cmd_eval::EvalArgs),
     /// Print the default configuration.
     Config {
         #[command(subcommand)]
@@ -37,10 +48,17 @@ pub enum ConfigAction {
 
 pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Topics { bag, json } => {
+            crate::cmd_topics::run(&bag, json)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval(args) => crate::cmd_eval::run(&args),
         Command::Config {
             action: ConfigAction::PrintDefault,
         } => {
-            println!("# mmslam default configuration");
+            let text = mmslam::config::Config::default().to_toml_string()?;
+            println!("# mmslam default configuration: every key, with its default value\n");
+            print!("{text}");
             Ok(ExitCode::SUCCESS)
         }
     }
