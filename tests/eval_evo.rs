@@ -1,6 +1,7 @@
 //! Every reference case computed with evo 1.38.1 (`shared/realdata/evo/
 //! expected_metrics_evo_1.38.1.json`) is recomputed with `mmslam::eval` and every statistic
 //! (n, rmse, mean, median, std, min, max, sse) must agree to 1e-6 relative (1e-9 absolute near 0).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 mod common;
 

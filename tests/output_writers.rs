@@ -3,6 +3,7 @@
 //!
 //! `write_samples_for_python` also writes the samples into `$MMSLAM_SAMPLES_OUT` when that is
 //! set: `scripts/tests/test_outputs.py` checks them with laspy, plyfile and evo.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 use mmslam::eval::read::read_tum;
 use mmslam::geom::Pose;

@@ -172,7 +172,13 @@ fn json(results: &[EvalResult], params: &EvalParams) -> anyhow::Result<String> {
             obj.insert("n_gt".into(), r.n_gt.into());
             obj.insert("alignment".into(), serde_json::to_value(r.alignment)?);
             for (k, v) in r.metrics() {
-                obj.insert(k, v.into());
+                // Counts are integers in the JSON.
+                let value = if k.ends_with(".n") {
+                    serde_json::Value::from(v as u64)
+                } else {
+                    serde_json::Value::from(v)
+                };
+                obj.insert(k, value);
             }
             Ok(serde_json::Value::Object(obj))
         })

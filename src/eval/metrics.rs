@@ -99,7 +99,7 @@ pub enum DeltaUnit {
 ///
 /// Pairs are consecutive ids.
 pub fn rpe_pairs(est: &Trajectory, delta: f64, unit: DeltaUnit) -> Result<Vec<(usize, usize)>> {
-    if !(delta > 0.0) || !delta.is_finite() {
+    if delta.is_nan() || delta <= 0.0 || delta.is_infinite() {
         return Err(Error::Eval(format!(
             "RPE delta must be positive, got {delta}"
         )));
