@@ -166,3 +166,35 @@ mod tests {
         assert!(err.contains("degenerate"), "{err}");
     }
 }
+
+#[cfg(test)]
+mod origin_tests {
+    use super::*;
+    use crate::eval::rot::quaternion_matrix;
+
+    #[test]
+    fn origin_alignment_maps_first_pose_onto_first_pose() {
+        let pose = |q: [f64; 4], t: [f64; 3]| Se3 {
+            r: quaternion_matrix(q),
+            t: Vector3::from(t),
+        };
+        let gt = Trajectory {
+            poses: vec![pose([0.9, 0.1, 0.0, 0.3], [1.0, 2.0, 3.0]), Se3::identity()],
+            ..Default::default()
+        };
+        let mut est = Trajectory {
+            poses: vec![
+                pose([0.5, 0.5, 0.5, 0.5], [-4.0, 0.0, 1.0]),
+                Se3::identity(),
+            ],
+            ..Default::default()
+        };
+        let relative_before = est.poses[0].relative(&est.poses[1]);
+        align(&mut est, &gt, Align::Origin).unwrap();
+        assert!((est.poses[0].r - gt.poses[0].r).abs().max() < 1e-12);
+        assert!((est.poses[0].t - gt.poses[0].t).norm() < 1e-12);
+        // Relative motion is unchanged.
+        let relative_after = est.poses[0].relative(&est.poses[1]);
+        assert!((relative_after.t - relative_before.t).norm() < 1e-12);
+    }
+}

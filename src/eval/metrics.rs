@@ -187,3 +187,62 @@ pub fn end_to_end_m(est: &Trajectory) -> f64 {
         _ => 0.0,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn line(n: usize, step_m: f64, dt_s: f64) -> Trajectory {
+        Trajectory {
+            name: "line".into(),
+            stamps_s: Some((0..n).map(|i| i as f64 * dt_s).collect()),
+            poses: (0..n)
+                .map(|i| Se3 {
+                    t: Vector3::new(i as f64 * step_m, 0.0, 0.0),
+                    ..Se3::identity()
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn pair_selection_in_frames_metres_and_seconds() {
+        let t = line(11, 0.4, 0.25);
+        let f = rpe_pairs(&t, 3.0, DeltaUnit::Frames).unwrap();
+        assert_eq!(f, vec![(0, 3), (3, 6), (6, 9)]);
+        // 0.4 m steps: 1 m is reached after 3 steps (1.2 m), then the path restarts at 0.
+        let m = rpe_pairs(&t, 1.0, DeltaUnit::M).unwrap();
+        assert_eq!(m, vec![(0, 3), (3, 6), (6, 9)]);
+        let s = rpe_pairs(&t, 0.5, DeltaUnit::S).unwrap();
+        assert_eq!(s, vec![(0, 2), (2, 4), (4, 6), (6, 8), (8, 10)]);
+        assert!(rpe_pairs(&t, 100.0, DeltaUnit::M).is_err());
+        assert!(rpe_pairs(&t, 1.5, DeltaUnit::Frames).is_err());
+    }
+
+    #[test]
+    fn statistics_match_numpy_conventions() {
+        let s = Stats::of(&[3.0, 1.0, 2.0, 10.0]).unwrap();
+        assert_eq!(
+            (s.n, s.median, s.min, s.max, s.mean),
+            (4, 2.5, 1.0, 10.0, 4.0)
+        );
+        assert_eq!(s.sse, 114.0);
+        assert!((s.rmse - 28.5f64.sqrt()).abs() < 1e-15);
+        // Population std (ddof = 0): variance 12.5.
+        assert!((s.std - 12.5f64.sqrt()).abs() < 1e-15);
+        assert_eq!(Stats::of(&[5.0, 1.0, 3.0]).unwrap().median, 3.0);
+        assert!(Stats::of(&[]).is_err());
+    }
+
+    #[test]
+    fn end_to_end_and_rpe_of_a_scaled_estimate() {
+        let gt = line(5, 1.0, 0.1);
+        let est = line(5, 1.1, 0.1);
+        assert!((end_to_end_m(&est) - 4.4).abs() < 1e-12);
+        let pairs = rpe_pairs(&est, 1.0, DeltaUnit::Frames).unwrap();
+        let (t, r) = rpe_errors(&gt, &est, &pairs);
+        assert!(t.iter().all(|e| (e - 0.1).abs() < 1e-12));
+        assert!(r.iter().all(|e| *e == 0.0));
+    }
+}

@@ -131,7 +131,11 @@ mod tests {
     #[test]
     fn slightly_non_orthogonal_matrix_is_projected() {
         let m = quaternion_matrix([0.9, 0.1, 0.2, 0.3]);
-        let noisy = m * 1.000001;
+        // m · P with P symmetric positive definite has the polar factor m: after projection the
+        // angle is m's exactly; without it, it would be off by ~1e-6.
+        let p =
+            Matrix3::identity() + 1e-6 * Matrix3::new(1.0, 2.0, 0.0, 2.0, -1.0, 3.0, 0.0, 3.0, 2.0);
+        let noisy = m * p;
         assert!((rotation_angle_rad(&noisy) - rotation_angle_rad(&m)).abs() < 1e-12);
     }
 }
