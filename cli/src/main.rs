@@ -2,6 +2,7 @@
 
 mod args;
 mod cmd_eval;
+mod cmd_topics;
 
 use clap::Parser;
 use std::io::IsTerminal;
