@@ -5,19 +5,35 @@
 #   apt-get install -y libusb-1.0-0 libgl1 libgomp1
 #   python3 -m venv .venv-peers && .venv-peers/bin/pip install "kiss-icp==1.3.0" "evo==1.38.1" \
 #       "rosbags>=0.11.1,<0.12,!=0.11.6"
-# KISS-ICP runs with its default config (deskew on, max_range 100, voxel = max_range/100 = 1 m,
-# adaptive threshold) except max_num_threads = 2; per scenario it prints the evo APE (SE(3)-aligned)
-# and the unaligned end-to-start drift, and appends a row to SIM_DIR/kiss_results.md.
+# KISS_CONFIG=default (default): KISS-ICP's default config (deskew on, max_range 100, voxel =
+#   max_range/100 = 1 m, adaptive threshold) except max_num_threads = 2.
+# KISS_CONFIG=indoor: max_range 30, min_range 0.5, voxel 0.3 m (the "room" config of peers.md).
+# Per scenario it prints the evo APE (SE(3)-aligned) and the unaligned end-to-start drift, and
+# appends a row to SIM_DIR/kiss_results_<config>.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SIM=${1:-data/sim}
 shift || true
 SCEN=${*:-office corridor hall street}
 VP=.venv-peers/bin
-OUTROOT=${KISS_OUT:-results/kiss}
+CONF=${KISS_CONFIG:-default}
+OUTROOT=${KISS_OUT:-results/kiss}/$CONF
 mkdir -p "$OUTROOT"
-cat > "$OUTROOT/kiss.yaml" <<'YAML'
-out_dir: results/kiss/runs
+if [ "$CONF" = indoor ]; then
+cat > "$OUTROOT/kiss.yaml" <<YAML
+out_dir: $OUTROOT/runs
+data:
+  deskew: true
+  max_range: 30.0
+  min_range: 0.5
+mapping:
+  voxel_size: 0.3
+registration:
+  max_num_threads: 2
+YAML
+else
+cat > "$OUTROOT/kiss.yaml" <<YAML
+out_dir: $OUTROOT/runs
 data:
   deskew: true
   max_range: 100.0
@@ -25,14 +41,16 @@ data:
 registration:
   max_num_threads: 2
 YAML
-echo "| scenario | frames | ATE RMSE [m] | ATE mean [m] | ATE max [m] | end drift [m] | end drift [deg] | wall [s] |" > "$SIM/kiss_results.md"
-echo "|---|---|---|---|---|---|---|---|" >> "$SIM/kiss_results.md"
+fi
+RES="$SIM/kiss_results_$CONF.md"
+echo "| scenario | frames | ATE RMSE [m] | ATE mean [m] | ATE max [m] | end drift [m] | end drift [deg] | wall [s] |" > "$RES"
+echo "|---|---|---|---|---|---|---|---|" >> "$RES"
 for s in $SCEN; do
   d="$SIM/$s"
   t0=$(date +%s)
   COLUMNS=120 $VP/kiss_icp_pipeline --config "$OUTROOT/kiss.yaml" --topic /velodyne_points "$d/$s.bag" > "$OUTROOT/$s.log" 2>&1
   t1=$(date +%s)
-  run=$(readlink -f results/kiss/runs/latest)
+  run=$(readlink -f "$OUTROOT/runs/latest")
   PYTHONPATH= $VP/python scripts/kiss_eval.py "$run" "$d" "$OUTROOT/${s}_est.tum" | tee "$OUTROOT/${s}_drift.txt"
   rm -f "$OUTROOT/${s}_ape.zip"
   $VP/evo_ape tum "$d/gt_velodyne_sweeps.tum" "$OUTROOT/${s}_est.tum" -a --save_results "$OUTROOT/${s}_ape.zip" \
@@ -46,5 +64,5 @@ s = json.loads(sys.argv[1]); d = open(sys.argv[2]).read().split()
 print(f"{s['rmse']:.3f} | {s['mean']:.3f} | {s['max']:.3f} | {float(d[1]):.3f} | {float(d[3]):.2f}")
 PY
 )
-  echo "| $s | $n | $row | $((t1 - t0)) |" | tee -a "$SIM/kiss_results.md"
+  echo "| $s | $n | $row | $((t1 - t0)) |" | tee -a "$RES"
 done

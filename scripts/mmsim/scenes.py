@@ -185,9 +185,9 @@ def design_office(sc, t_static, scale=1.0):
                   lateral_weave=0.12, weave_period=3.0)
         if lap == 0:
             d.turn_by(-math.pi, rate_max=turn, t_ramp=0.5)
-    # back to the exact start pose
-    d.line_to(1.2, 1.85, 0.3, t_ramp=0.5, turn_first=False)
-    d.turn_by(-math.pi, rate_max=turn, t_ramp=0.5)
+    # back to the exact start pose (sidestep 0.25 m, then face +x again)
+    d.line_to(1.2, 1.85, 0.3, t_ramp=0.5, turn_first=False, heading_offset=math.pi / 2)
+    d.turn_to(0.0, rate_max=turn)
     return d, 1.15, dict(roll=1.5 * DEG, pitch=1.0 * DEG, bob=0.012, f_step=1.8, v_ref=1.0)
 
 

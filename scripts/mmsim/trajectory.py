@@ -287,12 +287,26 @@ class Trajectory:
         reg = 1e-8 * np.eye(Bf.shape[1])
         C[free] = np.linalg.solve(Bf.T @ Bf + reg, Bf.T @ rhs)
         spl = BSpline(knots, C, k, extrapolate=False)
-        return cls(spl, t_static, t_move_end, T)
+        tr = cls(spl, t_static, t_move_end, T)
+        tr.q_start = q0.copy()
+        tr.q_end = q1.copy()
+        return tr
 
     def q(self, t, der=0):
+        """Channels (or their derivatives) at t.  On the still intervals the exact start /
+        end pose and exact zeros are returned (the spline equals them up to rounding)."""
         t = np.clip(np.asarray(t, float), 0.0, self.duration)
         f = (self.spl, self.d1, self.d2)[der]
-        return f(t)
+        out = f(t)
+        s0 = t <= self.t_static
+        s1 = t >= self.t_move_end
+        if der == 0:
+            out[s0] = self.q_start
+            out[s1] = self.q_end
+        else:
+            out[s0] = 0.0
+            out[s1] = 0.0
+        return out
 
     def pose(self, t):
         """world_from_body: R (N,3,3), p (N,3)."""
@@ -364,6 +378,10 @@ def build_trajectory(designer: Designer, scene, mount_height, sway, t_end_still=
     pitch = pitch + act * sway.get("pitch_slow", 0.0) * np.sin(2 * math.pi * 0.13 * t + ph[3])
     z = zg + mount_height + act * sway.get("bob", 0.0) * np.sin(2 * math.pi * fs * t + ph[2])
     Q = np.stack([x, y, z, yaw, pitch, roll], 1)
+    # the designed route must come back to the start pose (position, heading mod 2 pi)
+    dyaw = (Q[-1, 3] - Q[0, 3] + math.pi) % (2 * math.pi) - math.pi
+    if np.hypot(Q[-1, 0] - Q[0, 0], Q[-1, 1] - Q[0, 1]) > 0.01 or abs(dyaw) > 0.5 * DEG:
+        raise ValueError(f"designed route does not end at the start pose: {Q[-1, :4]} vs {Q[0, :4]}")
     # the end pose must equal the start pose exactly (same place, heading mod 2 pi)
     Q[-1, :3] = Q[0, :3]
     Q[-1, 4:] = Q[0, 4:]

@@ -32,7 +32,7 @@ def short_runs(tmp_path_factory):
         d = root / f"{scen}_short"
         if not (d / "meta.json").exists():
             run(Config(scenario=scen, out=str(root), name=f"{scen}_short", seed=1, duration_scale=f,
-                       points_scale=0.25, formats=("ros1",), quiet=True))
+                       points_scale=0.12, formats=("ros1",), quiet=True))
         out[scen] = d
     return out
 
