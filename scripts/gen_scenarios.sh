@@ -2,7 +2,7 @@
 # Generates the simulator scenarios and reports timings.
 #   bash scripts/gen_scenarios.sh [OUT] [--ci] [--plots]
 #     default OUT: data/sim (full scenarios: office, corridor, hall, street; ~7-9 min on 2 cores)
-#     --ci       : OUT defaults to data/sim_ci; short/light variants <scen>_short used by the
+#     --ci       : OUT defaults to data/sim-ci; short/light variants <scen>_short used by the
 #                  accuracy tests (static start + a fraction of the motion, 25 % points) plus
 #                  tiny_voff (tiny scene with a 23 ms velodyne clock offset) (~1-2 min)
 #     --plots    : also write docs/img/<scenario>.png (top views, full scenarios only)
@@ -29,7 +29,7 @@ run() {  # name, args...
   awk -v n="$name" -v a="$t0" -v b="$t1" 'BEGIN{printf "TIMING %-14s %7.1f s\n", n, b-a}' | tee -a "$OUT/timings.txt"
 }
 if [ "$CI" = 1 ]; then
-  OUT=${OUT:-data/sim_ci}
+  OUT=${OUT:-data/sim-ci}
   mkdir -p "$OUT"; : > "$OUT/timings.txt"
   T0=$(date +%s)
   # keep in sync with SHORT in scripts/tests/conftest.py

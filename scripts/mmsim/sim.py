@@ -63,6 +63,7 @@ def _fmt_ns(ns):
 
 def run(cfg: Config):
     t_wall0 = time.time()
+    t_cpu0 = time.process_time()
     from .geometry import set_threads
 
     set_threads(cfg.threads)
@@ -303,7 +304,8 @@ def run(cfg: Config):
                     velodyne_mean_per_sweep=stats["vlp_points"] / max(n_vlp, 1),
                     livox_total=stats["livox_points"], livox_returns=stats["livox_valid"]),
         scene=dict(primitives=scene.n_prims, **scene.description),
-        timing_s=dict(total=wall, ray_casting=stats["t_cast"], serialisation_and_writing=stats["t_ser"]),
+        timing_s=dict(total=wall, cpu=time.process_time() - t_cpu0, ray_casting=stats["t_cast"],
+                      serialisation_and_writing=stats["t_ser"]),
     )
     with open(out / "meta.json", "w") as f:
         json.dump(meta, f, indent=1, default=float)

@@ -26,6 +26,11 @@ def short_runs(tmp_path_factory):
     from mmsim.sim import Config, run
 
     env = os.environ.get("MMSIM_SHORT_DIR")
+    if not env:  # reuse what scripts/gen_scenarios.sh --ci made (scripts/test.sh does that first)
+        for cand in (REPO / "data" / "sim-ci", REPO / "data" / "sim_ci"):
+            if all((cand / f"{s}_short" / "meta.json").exists() for s in SHORT):
+                env = str(cand)
+                break
     root = Path(env) if env else tmp_path_factory.mktemp("short")
     out = {}
     for scen, f in SHORT.items():
