@@ -4,7 +4,7 @@
 #     default OUT: data/sim (full scenarios: office, corridor, hall, street; ~7-9 min on 2 cores)
 #     --ci       : OUT defaults to data/sim-ci; short/light variants <scen>_short used by the
 #                  accuracy tests (static start + a fraction of the motion, 25 % points) plus
-#                  tiny_voff (tiny scene with a 23 ms velodyne clock offset) (~1-2 min)
+#                  tiny_voff (tiny scene, 23 ms velodyne clock offset, also /livox/points) (~1-2 min)
 #     --plots    : also write docs/img/<scenario>.png (top views, full scenarios only)
 # Needs the simulator venv (.venv, see scripts/requirements.txt) or PYTHON=...
 set -euo pipefail
@@ -38,7 +38,7 @@ if [ "$CI" = 1 ]; then
   run hall_short     --scenario hall     --name hall_short     --out "$OUT" --duration-scale 0.1  --points-scale 0.25
   run street_short   --scenario street   --name street_short   --out "$OUT" --duration-scale 0.2  --points-scale 0.25
   run tiny_voff      --scenario tiny     --name tiny_voff      --out "$OUT" --velodyne-clock-offset-s 0.023 \
-      --points-scale 0.1 --formats ros1,ros2,mcap
+      --points-scale 0.1 --formats ros1,ros2,mcap --livox-pointcloud2
   echo "TIMING total $(( $(date +%s) - T0 )) s" | tee -a "$OUT/timings.txt"
 else
   OUT=${OUT:-data/sim}

@@ -321,7 +321,7 @@ def write_rig(path, rig: Rig, imu: ImuModel):
     ql = quat_from_rot(rig.R_bl[None])[0]
 
     def v(a):
-        return "[" + ", ".join(f"{x:.9g}" for x in a) + "]"
+        return "[" + ", ".join(repr(float(round(x, 12))) for x in a) + "]"  # always a TOML float
 
     txt = f"""# mmslam rig: body = IMU frame; translation in metres; quaternion x,y,z,w; t_imu = t_sensor + time_offset_s
 # written by mmsim (ground truth of the simulation)
