@@ -88,35 +88,39 @@ def _desk(sc, x, y, yaw, refl=R_WOOD, monitor=True, rng=None):
 # ------------------------------------------------------------------ tiny
 def build_tiny(rng):
     sc = Scene("tiny")
-    W, D, H = 6.0, 4.0, 2.6
-    _room_walls(sc, 0, 0, W, D, H, gaps={"S": [(4.2, 5.1, 0.0, 2.05)]})
-    sc.box([4.65, -0.25, 1.0], [0.9, 0.04, 2.05], refl=R_DOOR, label="door", wall=False)
+    # Large enough that a VLP-16 at 1 m sees the floor (beyond ~3.7 m) and the Livox sees more
+    # than a near wall: the README example and the pipeline tests need z to be observable.
+    W, D, H = 10.0, 7.0, 3.0
+    _room_walls(sc, 0, 0, W, D, H, gaps={"S": [(7.2, 8.1, 0.0, 2.05)]})
+    sc.box([7.65, -0.25, 1.0], [0.9, 0.04, 2.05], refl=R_DOOR, label="door", wall=False)
     sc.box([W / 2, D / 2, H + 0.1], [W + 0.3, D + 0.3, 0.2], refl=R_CEIL, label="ceiling")
-    sc.box([5.55, 0.35, 0.6], [0.8, 0.6, 1.2], refl=R_METAL, label="cabinet")
-    sc.box([0.35, 2.0, 0.9], [0.4, 1.8, 1.8], refl=R_WOOD, label="shelf")
-    _desk(sc, 2.6, 3.5, math.pi, rng=rng)
-    sc.box([1.1, 0.8, 0.3], [0.6, 0.5, 0.6], yaw=0.5, refl=60.0, label="crate")
-    sc.cylinder(4.2, 2.9, 0.0, H, 0.18, refl=70.0, label="pillar")
-    sc.box([3.0, D - 0.02, 1.5], [1.6, 0.03, 1.0], refl=200.0, label="whiteboard")
+    sc.box([9.55, 0.35, 0.6], [0.8, 0.6, 1.2], refl=R_METAL, label="cabinet")
+    sc.box([0.35, 3.5, 0.9], [0.4, 1.8, 1.8], refl=R_WOOD, label="shelf")
+    _desk(sc, 4.6, 6.5, math.pi, rng=rng)
+    _desk(sc, 7.8, 6.5, math.pi, rng=rng)
+    sc.box([1.6, 1.2, 0.3], [0.6, 0.5, 0.6], yaw=0.5, refl=60.0, label="crate")
+    sc.cylinder(6.8, 4.6, 0.0, H, 0.18, refl=70.0, label="pillar")
+    sc.cylinder(3.2, 1.6, 0.0, H, 0.18, refl=70.0, label="pillar")
+    sc.box([5.0, D - 0.02, 1.5], [1.6, 0.03, 1.0], refl=200.0, label="whiteboard")
 
     def floor(X, Y):
         return 0.008 * np.sin(1.1 * X + 0.3) * np.cos(0.9 * Y) + 0.004 * np.sin(2.7 * X - 1.9 * Y)
 
     sc.set_ground(-1, -1, W + 1, D + 1, 0.25, floor, refl=R_FLOOR, tex=0.5, noise_sigma=0.002, rng=rng)
     sc.bounds = (-0.5, -0.5, W + 0.5, D + 0.5)
-    sc.description = dict(size_m=[W, D, H], notes="small room, door recess, desk, cabinet, shelf, pillar")
+    sc.description = dict(size_m=[W, D, H], notes="room, door recess, two desks, cabinet, shelf, two pillars")
     return sc
 
 
 def design_tiny(sc, t_static, scale=1.0):
-    d = Designer(1.6, 1.9, 0.0, t_static)
+    d = Designer(2.5, 3.3, 0.0, t_static)
     # one smooth out-and-back excursion with a yaw swing: ~1.2 m/s, ~90 deg/s peak
     T = 2.4
     n = int(T / d.dt) + 1
     tau = np.linspace(0, 1, n)
     env = np.sin(math.pi * tau) ** 4
-    x = 1.6 + 1.6 * env
-    y = 1.9 + 0.45 * np.sin(math.pi * tau) ** 4 * np.sin(2 * math.pi * tau)
+    x = 2.5 + 1.6 * env
+    y = 3.3 + 0.45 * np.sin(math.pi * tau) ** 4 * np.sin(2 * math.pi * tau)
     yaw = 0.75 * np.sin(math.pi * tau) ** 2 * np.sin(2 * math.pi * tau)
     t0 = d.state[0]
     d._append(t0 + tau * T, x, y, yaw)

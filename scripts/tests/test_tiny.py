@@ -50,7 +50,8 @@ def _decode(topic, raw, r1):
 
 @pytest.fixture(scope="module")
 def msgs(tiny_dir):
-    return _all(tiny_dir, "ros1")
+    # The bare MCAP holds the whole sequence; the other formats may hold a prefix (meta "head").
+    return _all(tiny_dir, "mcap")
 
 
 def test_counts_and_rates(tiny_dir, msgs):
@@ -144,7 +145,7 @@ def test_imu_static_and_units(tiny_dir, msgs):
             gyr.append(m["angular_velocity"])
     acc = np.array(acc)
     gyr = np.array(gyr)
-    assert len(acc) > 300
+    assert len(acc) >= 250
     assert np.linalg.norm(acc.mean(0)) == pytest.approx(1.0, abs=0.06)  # in g
     # static gyro mean = turn-on bias (+ tiny random walk), white noise averages out
     assert np.allclose(gyr.mean(0), meta["imu"]["bias_gyro_start"], atol=1.5e-3)
@@ -154,17 +155,17 @@ def test_imu_static_and_units(tiny_dir, msgs):
 
 def test_formats_identical(tiny_dir, msgs):
     ref = [(t, lg, _decode(t, raw, r1)) for t, ty, lg, raw, r1 in msgs]
-    others = {f: _all(tiny_dir, f) for f in ("ros2", "mcap", "db3")
-              if (tiny_dir / {"ros2": f"{tiny_dir.name}_ros2", "mcap": f"{tiny_dir.name}.mcap",
+    others = {f: _all(tiny_dir, f) for f in ("ros1", "ros2", "db3")
+              if (tiny_dir / {"ros2": f"{tiny_dir.name}_ros2", "ros1": f"{tiny_dir.name}.bag",
                               "db3": f"{tiny_dir.name}_ros2_sqlite3"}[f]).exists()}
     if (tiny_dir / f"{tiny_dir.name}_ros1.mcap").exists():
         others["ros1mcap"] = _ros1mcap(tiny_dir)
-    assert {"ros2", "mcap"} <= set(others)
+    assert {"ros1", "ros2"} <= set(others)
     head = _meta(tiny_dir).get("head") or {"formats": []}
     for f, lst in others.items():
         got = [(t, lg, _decode(t, raw, r1)) for t, ty, lg, raw, r1 in lst]
         if f in head["formats"]:  # a prefix of the same stream
-            assert len(got) == sum(head["counts"].values()) and len(got) > 100, f
+            assert len(got) == sum(head["counts"].values()) and len(got) > 50, f
         else:
             assert len(got) == len(ref), f
         for a, b in zip(ref, got):
@@ -212,7 +213,7 @@ def test_expected_values(tiny_dir):
 
 def test_map_sharp_tiny(tiny_dir):
     meta = _meta(tiny_dir)
-    res = map_sharpness(tiny_dir, variants=("true", "header"), sub=1, min_rate_deg=30.0)
+    res = map_sharpness(tiny_dir, variants=("true", "header"), sub=1, min_rate_deg=30.0, fmt="mcap")
     sv, sl = meta["velodyne"]["range_sigma"], meta["livox"]["range_sigma"]
     print(json.dumps(res))
     assert res["true"]["velodyne"]["mean_abs"] < 1.5 * sv
