@@ -2,6 +2,7 @@
 //! VLP-16-like bag (100 clouds x 28 800 points, XYZIRT, point_step 22), in MB/s of message
 //! payload and points/s. Also the bare PointCloud2 / CustomMsg decoders on one message.
 //! Run: `cargo bench --bench decode` (numbers in docs/benchmarks.md, "Decode throughput").
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 use divan::Bencher;
 use divan::counter::{BytesCount, ItemsCount};
@@ -33,7 +34,7 @@ impl Ser {
         Ser { buf, cdr }
     }
     fn align(&mut self, n: usize) {
-        while self.cdr && (self.buf.len() - 4) % n != 0 {
+        while self.cdr && !(self.buf.len() - 4).is_multiple_of(n) {
             self.buf.push(0);
         }
     }

@@ -3,6 +3,7 @@
 //! shorter than row_step*height and a CustomMsg whose point_num disagrees with its points each
 //! give an error naming the file (and topic/offset or time), or, for a damaged tail, a warning
 //! plus the messages before it.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 mod common;
 

@@ -1,5 +1,6 @@
 //! Bags written by `rosbags` / Python `mcap` (scripts/gen_fixtures.py) decode to exactly the
 //! values the generator wrote: every field of every point, in every container.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 mod common;
 

@@ -2,6 +2,7 @@
 //! not, compressed or not, with or without indexes, summary, statistics, padding, repeated
 //! records): every message comes out with its channel's topic, its log time and its exact bytes,
 //! in log-time order (ties in file order), for every variant.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 mod common;
 

@@ -2,6 +2,7 @@
 //! counts, topic names, log-time order, raw bytes and a decoded value per type.
 //! Reference numbers (order signatures, first-message hashes) come from the independent Python
 //! `rosbags` 0.11.9 reader.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! Role detection, overrides, the fallback rig, and the SensorStream entry point.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 mod common;
 

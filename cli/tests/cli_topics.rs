@@ -1,4 +1,5 @@
 //! `mmslam topics` end to end: table, JSON, exit codes.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 use std::path::PathBuf;
 use std::process::Command;

@@ -522,14 +522,14 @@ impl McapLoader {
             return Ok(out);
         }
         for_each_chunk_record(&self.file, &header, &data, key, |rec| {
-            if let Record::Message { header: m, data } = rec {
-                if let Some(topic) = self.keep(m.channel_id, wanted) {
-                    out.push(RawMessage {
-                        topic,
-                        log_time: stamp_u64(m.log_time),
-                        data: data.into_owned(),
-                    });
-                }
+            if let Record::Message { header: m, data } = rec
+                && let Some(topic) = self.keep(m.channel_id, wanted)
+            {
+                out.push(RawMessage {
+                    topic,
+                    log_time: stamp_u64(m.log_time),
+                    data: data.into_owned(),
+                });
             }
         })?;
         Ok(out)
@@ -606,14 +606,14 @@ impl McapLoader {
             let body_end = (p as u64 + 9).saturating_add(len).min(buf.len() as u64) as usize;
             if op == OP_MESSAGE {
                 let rec = parse(&self.file, op, &buf[p + 9..body_end], key + p as u64)?;
-                if let Record::Message { header: m, data } = rec {
-                    if let Some(topic) = self.keep(m.channel_id, wanted) {
-                        out.push(RawMessage {
-                            topic,
-                            log_time: stamp_u64(m.log_time),
-                            data: data.into_owned(),
-                        });
-                    }
+                if let Record::Message { header: m, data } = rec
+                    && let Some(topic) = self.keep(m.channel_id, wanted)
+                {
+                    out.push(RawMessage {
+                        topic,
+                        log_time: stamp_u64(m.log_time),
+                        data: data.into_owned(),
+                    });
                 }
             }
             p = body_end;
