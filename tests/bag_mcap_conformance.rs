@@ -48,7 +48,11 @@ fn read_all(path: &Path) -> Vec<(String, i64, Vec<u8>)> {
     src.messages(&all)
         .map(|m| {
             let m = m.unwrap();
-            (src.topics()[m.topic].name.clone(), m.log_time.0, m.data)
+            (
+                src.topics()[m.topic].name.clone(),
+                m.log_time.0,
+                m.data.to_vec(),
+            )
         })
         .collect()
 }

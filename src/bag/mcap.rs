@@ -9,7 +9,7 @@
 use super::file::RandomAccess;
 use super::merge::{Block, BlockLoader};
 use super::topics::TopicTable;
-use super::{BlockSource, Encoding, RawMessage, bag_err, stamp_u64};
+use super::{BlockSource, Encoding, Payload, RawMessage, bag_err, stamp_u64};
 use crate::error::Result;
 use crate::time::Stamp;
 use ::mcap::records::{ChunkHeader, Record};
@@ -518,6 +518,7 @@ impl McapLoader {
         check_chunk(&self.file, &header, key)?;
         let mut out = Vec::new();
         if let Some(records) = self.fast_decompress(&header, &data, key)? {
+            let records = Arc::new(records.into_owned());
             self.messages_in(&records, key, wanted, &mut out)?;
             return Ok(out);
         }
@@ -528,7 +529,7 @@ impl McapLoader {
                 out.push(RawMessage {
                     topic,
                     log_time: stamp_u64(m.log_time),
-                    data: data.into_owned(),
+                    data: data.into_owned().into(),
                 });
             }
         })?;
@@ -561,7 +562,7 @@ impl McapLoader {
     /// channel u16, sequence u32, log_time u64, publish_time u64, then the payload.
     fn messages_in(
         &self,
-        buf: &[u8],
+        buf: &Arc<Vec<u8>>,
         key: u64,
         wanted: &[bool],
         out: &mut Vec<RawMessage>,
@@ -588,7 +589,7 @@ impl McapLoader {
                     out.push(RawMessage {
                         topic,
                         log_time: stamp_u64(u64::from_le_bytes(t)),
-                        data: body[22..].to_vec(),
+                        data: Payload::shared(buf, p + 9 + 22..p + 9 + body.len()),
                     });
                 }
             }
@@ -612,7 +613,7 @@ impl McapLoader {
                     out.push(RawMessage {
                         topic,
                         log_time: stamp_u64(m.log_time),
-                        data: data.into_owned(),
+                        data: data.into_owned().into(),
                     });
                 }
             }

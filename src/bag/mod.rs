@@ -11,6 +11,7 @@
 mod file;
 pub mod mcap;
 pub mod merge;
+mod payload;
 pub mod roles;
 pub mod ros1;
 pub mod ros2;
@@ -20,6 +21,7 @@ pub(crate) mod topics;
 
 pub use crate::decode::Encoding;
 pub use merge::Messages;
+pub use payload::Payload;
 pub use roles::{ResolvedTopics, Role, RoleOverrides};
 pub use stream::{SensorMsg, SensorStream};
 
@@ -55,7 +57,8 @@ pub struct RawMessage {
     /// Index into [`MessageSource::topics`].
     pub topic: usize,
     pub log_time: Stamp,
-    pub data: Vec<u8>,
+    /// The serialized message (shared with its chunk; derefs to `[u8]`).
+    pub data: Payload,
 }
 
 /// A readable bag.

@@ -349,7 +349,7 @@ impl BlockLoader for Ros1Loader {
                     out.push(RawMessage {
                         topic,
                         log_time: super::stamp_u64(d.time),
-                        data: d.data.to_vec(),
+                        data: d.data.to_vec().into(),
                     });
                 }
             }

@@ -264,12 +264,14 @@ impl BlockLoader for ZstdMessages {
     fn load(&self, key: u64, wanted: &[bool]) -> Result<Vec<RawMessage>> {
         let mut msgs = self.inner.load(key, wanted)?;
         for m in &mut msgs {
-            m.data = zstd::stream::decode_all(m.data.as_slice()).map_err(|e| {
-                bag_err(
-                    &self.path,
-                    format!("zstd message at {} (topic #{}): {e}", m.log_time, m.topic),
-                )
-            })?;
+            m.data = zstd::stream::decode_all(&m.data[..])
+                .map(Into::into)
+                .map_err(|e| {
+                    bag_err(
+                        &self.path,
+                        format!("zstd message at {} (topic #{}): {e}", m.log_time, m.topic),
+                    )
+                })?;
         }
         Ok(msgs)
     }

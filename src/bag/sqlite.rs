@@ -202,7 +202,7 @@ impl BlockLoader for DbLoader {
                 out.push(RawMessage {
                     topic,
                     log_time: Stamp(ts),
-                    data,
+                    data: data.into(),
                 });
             }
         }
