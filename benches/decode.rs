@@ -317,7 +317,11 @@ fn write_ros1(path: &Path) {
 fn data_dir() -> &'static PathBuf {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let d = std::env::temp_dir().join(format!("mmslam-bench-{}", std::process::id()));
+        // Generated once and kept (delete the folder after changing the generator).
+        let d = std::env::temp_dir().join("mmslam-bench-decode-v1");
+        if d.join("done").is_file() {
+            return d;
+        }
         std::fs::create_dir_all(&d).unwrap();
         write_mcap(&d.join("none.mcap"), None);
         write_mcap(&d.join("zstd.mcap"), Some(mcap::Compression::Zstd));
@@ -325,6 +329,7 @@ fn data_dir() -> &'static PathBuf {
         std::fs::create_dir_all(d.join("db3")).unwrap();
         write_db3(&d.join("db3"));
         write_ros1(&d.join("plain.bag"));
+        std::fs::write(d.join("done"), b"").unwrap();
         d
     })
 }
@@ -339,7 +344,12 @@ const CONTAINERS: &[&str] = &[
 
 #[divan::bench(args = CONTAINERS, sample_count = 10)]
 fn container(b: Bencher, file: &str) {
+    // MMSLAM_BENCH_ONLY=<file> skips the other containers, so `perf stat` can attribute CPU time
+    // (useful on a shared machine where wall-clock samples include waiting for a core).
     let path = data_dir().join(file);
+    if std::env::var("MMSLAM_BENCH_ONLY").is_ok_and(|only| only != file) {
+        return b.bench(|| ());
+    }
     let payload = (cloud(true, 0, 0).len() * CLOUDS) as u64;
     b.counter(BytesCount::new(payload))
         .counter(ItemsCount::new((POINTS * CLOUDS) as u64))
