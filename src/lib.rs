@@ -17,10 +17,24 @@
 
 pub mod bag;
 pub mod calib;
+pub mod config;
 pub mod decode;
+pub mod deskew;
 pub mod error;
+pub mod eval;
+pub mod features;
 pub mod geom;
+pub mod imu;
+pub mod io;
+pub mod keyframe;
+pub mod merge;
+pub mod odometry;
+pub mod output;
+pub mod registration;
 pub mod report;
+pub mod solver;
+pub mod spatial;
+pub mod sync;
 pub mod time;
 
 pub use error::{Error, Result};

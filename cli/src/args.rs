@@ -30,6 +30,9 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Evaluate estimated trajectories against a ground truth (APE, RPE, end-to-end; agrees
+    /// with evo). Exit codes: 0 ok, 1 error, 3 a --max-* bound was crossed.
+    Eval(crate::cmd_eval::EvalArgs),
     /// Print the default configuration.
     Config {
         #[command(subcommand)]
@@ -49,10 +52,13 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             crate::cmd_topics::run(&bag, json)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Eval(args) => crate::cmd_eval::run(&args),
         Command::Config {
             action: ConfigAction::PrintDefault,
         } => {
-            println!("# mmslam default configuration");
+            let text = mmslam::config::Config::default().to_toml_string()?;
+            println!("# mmslam default configuration: every key, with its default value\n");
+            print!("{text}");
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -36,3 +36,5 @@ pub fn realdata() -> Option<PathBuf> {
 pub fn realdata_file(rel: &str) -> Option<PathBuf> {
     realdata().map(|d| d.join(rel))
 }
+
+pub mod synth;
