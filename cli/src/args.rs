@@ -23,13 +23,7 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// List a bag's topics (types, encodings, counts, rates, time span) and detected roles.
-    Topics {
-        /// MCAP file, ROS 1 .bag, ROS 2 bag folder or .db3 file.
-        bag: std::path::PathBuf,
-        /// Print JSON instead of a table.
-        #[arg(long)]
-        json: bool,
-    },
+    Topics(crate::cmd_topics::TopicsArgs),
     /// Evaluate estimated trajectories against a ground truth (APE, RPE, end-to-end; agrees
     /// with evo). Exit codes: 0 ok, 1 error, 3 a --max-* bound was crossed.
     Eval(crate::cmd_eval::EvalArgs),
@@ -48,8 +42,8 @@ pub enum ConfigAction {
 
 pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
-        Command::Topics { bag, json } => {
-            crate::cmd_topics::run(&bag, json)?;
+        Command::Topics(args) => {
+            crate::cmd_topics::run(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Eval(args) => crate::cmd_eval::run(&args),

@@ -1,27 +1,133 @@
 //! `mmslam topics BAG`: what is in a bag and which topic plays which role.
 
 use anyhow::Result;
-use mmslam::bag::roles::{self, Detection};
+use mmslam::bag::roles::{self, Detection, ResolvedTopics, RoleOverrides};
 use mmslam::bag::{MessageSource, TopicInfo};
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::PathBuf;
 
-/// Print the topic table (or JSON) for `path`.
-pub fn run(path: &Path, json: bool) -> Result<()> {
-    let source = mmslam::bag::open(path)?;
+/// Topic-role flags shared by every subcommand that reads a bag (`#[command(flatten)]`).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct RoleArgs {
+    /// Rig file (rig.toml): names the sensor topics, extrinsics and time offsets.
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Use TOPIC as a spinning LiDAR (repeatable; replaces auto-detection).
+    #[arg(long, value_name = "TOPIC")]
+    pub spinning: Vec<String>,
+    /// Use TOPIC as a solid-state LiDAR (repeatable; replaces auto-detection).
+    #[arg(long = "solid-state", value_name = "TOPIC")]
+    pub solid_state: Vec<String>,
+    /// Use TOPIC as the IMU (replaces auto-detection).
+    #[arg(long, value_name = "TOPIC")]
+    pub imu: Option<String>,
+}
+
+impl RoleArgs {
+    pub fn overrides(&self) -> RoleOverrides {
+        RoleOverrides {
+            spinning: self.spinning.clone(),
+            solid_state: self.solid_state.clone(),
+            imu: self.imu.clone(),
+        }
+    }
+
+    pub fn rig(&self) -> Result<Option<mmslam::calib::Rig>> {
+        Ok(match &self.rig {
+            Some(p) => Some(mmslam::calib::Rig::load(p)?),
+            None => None,
+        })
+    }
+
+    fn given(&self) -> bool {
+        self.rig.is_some()
+            || !self.spinning.is_empty()
+            || !self.solid_state.is_empty()
+            || self.imu.is_some()
+    }
+}
+
+#[derive(clap::Args, Debug)]
+pub struct TopicsArgs {
+    /// MCAP file, ROS 1 .bag, ROS 2 bag folder or .db3 file.
+    pub bag: PathBuf,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub roles: RoleArgs,
+}
+
+/// Print the topic table (or JSON) for the bag; with a rig or role flags, also the resolved
+/// sensor topics (an error, exit 1, when they do not resolve).
+pub fn run(args: &TopicsArgs) -> Result<()> {
+    let source = mmslam::bag::open(&args.bag)?;
     let detections = roles::detect(source.as_ref())?;
-    if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&to_json(source.as_ref(), &detections))?
-        );
+    let resolved = if args.roles.given() {
+        let rig = args.roles.rig()?;
+        Some(roles::resolve(
+            source.as_ref(),
+            rig.as_ref(),
+            &args.roles.overrides(),
+        )?)
+    } else {
+        None
+    };
+    if args.json {
+        let mut v = to_json(source.as_ref(), &detections);
+        if let Some(r) = &resolved {
+            v["resolved"] = resolved_json(source.as_ref(), r);
+        }
+        println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         print!("{}", table(source.as_ref(), &detections));
+        if let Some(r) = &resolved {
+            print!("{}", resolved_table(source.as_ref(), r));
+        }
     }
     for w in source.warnings() {
-        tracing::warn!("{}: {w}", path.display());
+        tracing::warn!("{}: {w}", args.bag.display());
     }
     Ok(())
+}
+
+fn resolved_json(source: &dyn MessageSource, r: &ResolvedTopics) -> serde_json::Value {
+    let name = |i: usize| source.topics()[i].name.clone();
+    let lidars: Vec<serde_json::Value> = r
+        .lidar_topics
+        .iter()
+        .map(|&(id, t, kind)| {
+            let sensor = r.rig.lidar(id).map(|c| c.name.clone());
+            serde_json::json!({"sensor": sensor, "id": id.0, "topic": name(t), "kind": kind})
+        })
+        .collect();
+    serde_json::json!({
+        "fallback_rig": r.rig_is_fallback,
+        "imu": r.imu_topic.map(name),
+        "lidars": lidars,
+    })
+}
+
+fn resolved_table(source: &dyn MessageSource, r: &ResolvedTopics) -> String {
+    let mut s = String::from("\nresolved sensors");
+    s.push_str(if r.rig_is_fallback {
+        " (fallback rig: identity extrinsics):\n"
+    } else {
+        " (rig):\n"
+    });
+    if let Some(t) = r.imu_topic {
+        let _ = writeln!(s, "  imu: {}", source.topics()[t].name);
+    }
+    for &(id, t, kind) in &r.lidar_topics {
+        let n = r.rig.lidar(id).map_or("?", |c| c.name.as_str());
+        let _ = writeln!(
+            s,
+            "  {n} (sensor {}, {kind:?}): {}",
+            id.0,
+            source.topics()[t].name
+        );
+    }
+    s
 }
 
 fn to_json(source: &dyn MessageSource, detections: &[Detection]) -> serde_json::Value {

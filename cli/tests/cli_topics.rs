@@ -59,3 +59,44 @@ fn topics_table_and_error_exit_code() {
         "{err}"
     );
 }
+
+#[test]
+fn topics_with_role_flags_resolves_or_lists_candidates() {
+    let bag = testdata("fixtures/ros2_mcap");
+    let b = bag.to_str().unwrap();
+    let (code, out, err) = mmslam(&[
+        "topics",
+        b,
+        "--spinning",
+        "/velodyne_points",
+        "--solid-state",
+        "/livox/lidar",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["resolved"]["imu"], "/livox/imu");
+    assert_eq!(v["resolved"]["fallback_rig"], true);
+    assert_eq!(v["resolved"]["lidars"][1]["sensor"], "velodyne");
+    assert_eq!(v["resolved"]["lidars"][1]["topic"], "/velodyne_points");
+    let (code, _, err) = mmslam(&["topics", b, "--imu", "/nope"]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("several topics look like the spinning LiDAR"),
+        "{err}"
+    );
+    let flags = [
+        "topics",
+        b,
+        "--spinning",
+        "/velodyne_points",
+        "--solid-state",
+        "/livox/lidar",
+    ];
+    let (code, _, err) = mmslam(&[&flags[..], &["--imu", "/nope"]].concat());
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("no topic \"/nope\"") && err.contains("/livox/imu"),
+        "{err}"
+    );
+}
