@@ -186,3 +186,68 @@ fn sensor_stream_skips_undecodable_messages_with_warnings() {
     let e = s.accel_unit(10).unwrap_err().to_string();
     assert!(e.contains("/short_imu"), "{e}");
 }
+
+/// A ROS 1 sensor_msgs/Imu payload with the given header stamp (ns).
+fn ros1_imu(stamp_ns: u64) -> Vec<u8> {
+    let mut b = Vec::new();
+    b.extend_from_slice(&0u32.to_le_bytes());
+    b.extend_from_slice(&((stamp_ns / 1_000_000_000) as u32).to_le_bytes());
+    b.extend_from_slice(&((stamp_ns % 1_000_000_000) as u32).to_le_bytes());
+    b.extend_from_slice(&0u32.to_le_bytes());
+    let values = [
+        [0.0; 4].as_slice(),
+        &[0.0; 9],
+        &[0.1, 0.2, 0.3],
+        &[0.0; 9],
+        &[0.0, 0.0, 1.0],
+        &[0.0; 9],
+    ];
+    for v in values.concat() {
+        b.extend_from_slice(&f64::to_le_bytes(v));
+    }
+    b
+}
+
+#[test]
+fn header_stamps_going_backwards_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("imu.mcap");
+    let f = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros1")
+        .library("test")
+        .create(f)
+        .unwrap();
+    let s = w.add_schema("sensor_msgs/Imu", "ros1msg", b"").unwrap();
+    let c = w
+        .add_channel(s, "/imu", "ros1", &Default::default())
+        .unwrap();
+    // Log times increase, but the third header stamp is earlier than the second.
+    for (k, stamp) in [10_000_000u64, 20_000_000, 15_000_000, 30_000_000]
+        .iter()
+        .enumerate()
+    {
+        let h = mcap::records::MessageHeader {
+            channel_id: c,
+            sequence: k as u32,
+            log_time: 100 + k as u64,
+            publish_time: 0,
+        };
+        w.write_to_known_channel(&h, &ros1_imu(1_700_000_000_000_000_000 + stamp))
+            .unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    let mut rep = Reporter::new();
+    let s = SensorStream::open(&path, None, &RoleOverrides::default(), &mut rep).unwrap();
+    let n = s.iter(&mut rep).map(|m| m.unwrap()).count();
+    assert_eq!(n, 4);
+    assert_eq!(rep.count("time_backwards"), 1);
+    let w = rep
+        .warnings()
+        .iter()
+        .find(|w| w.kind == "time_backwards")
+        .unwrap();
+    assert_eq!(w.source.as_deref(), Some("/imu"));
+    assert_eq!(s.accel_unit(10).unwrap(), AccelUnit::G);
+}
