@@ -240,7 +240,8 @@ fn header_stamps_going_backwards_are_reported() {
     drop(w);
     let mut rep = Reporter::new();
     let s = SensorStream::open(&path, None, &RoleOverrides::default(), &mut rep).unwrap();
-    let n = s.iter(&mut rep).map(|m| m.unwrap()).count();
+    let msgs: Vec<SensorMsg> = s.iter(&mut rep).map(|m| m.unwrap()).collect();
+    let n = msgs.len();
     assert_eq!(n, 4);
     assert_eq!(rep.count("time_backwards"), 1);
     let w = rep
