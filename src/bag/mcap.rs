@@ -212,11 +212,10 @@ fn indexed_scan(
     let mut blocks = Vec::new();
     for ci in &s.chunk_indexes {
         let mut present = Vec::new();
-        for (&chan, &off) in &ci.message_index_offsets {
+        for (chan, times) in chunk_index_times(file, ci)? {
             let Some(&topic) = channels.get(&chan) else {
                 continue;
             };
-            let times = message_index_times(file, off)?;
             if let (Some(&a), Some(&b)) = (times.iter().min(), times.iter().max()) {
                 table.add(topic, times.len() as u64, stamp_u64(a), stamp_u64(b));
                 present.push(topic);
@@ -254,26 +253,49 @@ fn unusable_index(file: &RandomAccess, s: &::mcap::Summary) -> Option<String> {
     })
 }
 
-/// Log times listed by the message index record at `offset`.
-fn message_index_times(file: &RandomAccess, offset: u64) -> Result<Vec<u64>> {
-    let head = file.read(offset, 9, "message index record")?;
-    let (op, len) = op_len(&head);
-    if op != OP_MESSAGE_INDEX {
-        return Err(bag_err(
-            file.path(),
-            format!("byte {offset}: expected a message index record, found opcode 0x{op:02x}"),
-        ));
+/// Log times per channel from a chunk's message index records, read in one go (they follow
+/// the chunk back to back, `message_index_length` bytes in all).
+fn chunk_index_times(
+    file: &RandomAccess,
+    ci: &::mcap::records::ChunkIndex,
+) -> Result<BTreeMap<u16, Vec<u64>>> {
+    let start = ci
+        .message_index_offsets
+        .values()
+        .copied()
+        .min()
+        .unwrap_or(0);
+    let region = file.read(start, ci.message_index_length, "message index records")?;
+    let mut out = BTreeMap::new();
+    for (&chan, &off) in &ci.message_index_offsets {
+        let rel = usize::try_from(off - start).unwrap_or(usize::MAX);
+        let bad = || {
+            bag_err(
+                file.path(),
+                format!("byte {off}: malformed message index record"),
+            )
+        };
+        let head = rel.checked_add(9).and_then(|e| region.get(rel..e));
+        let head = head.ok_or_else(bad)?;
+        let (op, len) = op_len(head);
+        let body = usize::try_from(len)
+            .ok()
+            .and_then(|l| region.get(rel + 9..(rel + 9).checked_add(l)?));
+        // (rel + 9 cannot overflow: `head` above proved rel + 9 <= region.len().)
+        let body = body.filter(|_| op == OP_MESSAGE_INDEX).ok_or_else(bad)?;
+        let times = body
+            .get(6..)
+            .unwrap_or(&[])
+            .chunks_exact(16)
+            .map(|e| {
+                let mut t = [0u8; 8];
+                t.copy_from_slice(&e[..8]);
+                u64::from_le_bytes(t)
+            })
+            .collect();
+        out.insert(chan, times);
     }
-    let body = file.read(offset + 9, len, "message index record")?;
-    let entries = body.get(6..).unwrap_or(&[]);
-    Ok(entries
-        .chunks_exact(16)
-        .map(|e| {
-            let mut t = [0u8; 8];
-            t.copy_from_slice(&e[..8]);
-            u64::from_le_bytes(t)
-        })
-        .collect())
+    Ok(out)
 }
 
 fn op_len(head: &[u8]) -> (u8, u64) {
