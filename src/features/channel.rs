@@ -2,7 +2,7 @@
 //! per-sector caps. See the parent module docs for the method.
 
 use super::FeatureLabel;
-use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 /// The per-channel thresholds, shared by both LiDAR kinds (built from their params).
 #[derive(Clone, Debug)]
@@ -12,13 +12,15 @@ pub(crate) struct ChannelConfig {
     pub depth_jump_m: f64,
     pub depth_jump_ratio: f64,
     pub gap_ratio: f64,
-    pub half_window: usize,
+    pub min_half_window: usize,
+    pub max_half_window: usize,
+    pub arm_length_m: f64,
     pub plane_max_ratio: f64,
     pub arm_max_ratio: f64,
     pub edge_min_ratio: f64,
     pub edge_max_cos: f64,
     pub grazing_max_cos: f64,
-    /// Range noise (1 sigma) of the sensor: its square is added to the straightness bounds.
+    /// Range noise (1 sigma) of the sensor.
     pub noise_m: f64,
     pub occlusion_margin: usize,
     pub sectors: usize,
@@ -47,12 +49,22 @@ pub(crate) struct PointEval {
     pub label: Option<FeatureLabel>,
     /// Plane score (smaller = flatter) if the point is a plane.
     pub plane_score: Option<f64>,
+    /// Neighbours used on each side (adapted to the point spacing).
+    pub half: usize,
 }
 
-/// Running sums for O(1) window scatter matrices.
+/// A run is straight if its RMS deviation from a line (sqrt of `l2`) stays within this many
+/// noise sigmas (plus the ratio term): a noisy straight run has `l2` about sigma^2.
+const STRAIGHT_SIGMAS: f64 = 1.5;
+/// A window is bent if its RMS deviation exceeds this many sigmas. A 90-degree corner with
+/// arms of length `a` has `l2 = a^2 / 24`: with sigma = 3 cm, arms of 0.4 m clear 2 sigma.
+const BENT_SIGMAS: f64 = 2.0;
+
+/// Running sums for O(1) window scatter matrices, and the positions for chord directions.
 struct Prefix {
     s1: Vec<Vector3<f64>>,
     s2: Vec<Matrix3<f64>>,
+    p: Vec<Vector3<f64>>,
 }
 
 impl Prefix {
@@ -71,26 +83,43 @@ impl Prefix {
             s1.push(a);
             s2.push(b);
         }
-        Prefix { s1, s2 }
+        let p = pts.iter().map(|c| c.p).collect();
+        Prefix { s1, s2, p }
     }
 
-    /// Eigen-analysis of points `lo..=hi`. `None` if degenerate (all points equal).
+    /// Scatter eigenvalues of points `lo..=hi` (closed form) and the chord direction from the
+    /// first to the last point (the principal direction of a straight run, and a stable
+    /// "along the scan" direction for the grazing test of a bent one). `None` if degenerate.
     fn line_fit(&self, lo: usize, hi: usize) -> Option<Fit> {
         let n = (hi + 1).checked_sub(lo)? as f64;
         let m1 = (self.s1.get(hi + 1)? - self.s1.get(lo)?) / n;
         let m2 = (self.s2.get(hi + 1)? - self.s2.get(lo)?) / n;
-        let cov = m2 - m1 * m1.transpose();
-        let eig = SymmetricEigen::new(cov);
-        let mut order = [0usize, 1, 2];
-        order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-        let l1 = eig.eigenvalues[order[0]];
-        let l2 = eig.eigenvalues[order[1]].max(0.0);
-        (l1 > 0.0).then(|| Fit {
+        let [l1, l2, _] = sym3_eigenvalues(&(m2 - m1 * m1.transpose()));
+        let dir = (self.p.get(hi)? - self.p.get(lo)?).try_normalize(1e-12)?;
+        (l1 > 0.0).then_some(Fit {
             l1,
-            l2,
-            dir: eig.eigenvectors.column(order[0]).into_owned(),
+            l2: l2.max(0.0),
+            dir,
         })
     }
+}
+
+/// Eigenvalues of a symmetric 3x3 matrix, descending (trigonometric closed form; absolute error
+/// about 1e-8 of the largest, far below the straightness thresholds).
+fn sym3_eigenvalues(a: &Matrix3<f64>) -> [f64; 3] {
+    let p1 = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
+    let q = a.trace() / 3.0;
+    let p2 = (a[(0, 0)] - q).powi(2) + (a[(1, 1)] - q).powi(2) + (a[(2, 2)] - q).powi(2) + 2.0 * p1;
+    if p2 <= 0.0 {
+        return [q, q, q];
+    }
+    let p = (p2 / 6.0).sqrt();
+    let b = (a - Matrix3::identity() * q) / p;
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    let e1 = q + 2.0 * p * phi.cos();
+    let e3 = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    [e1, 3.0 * q - e1 - e3, e3]
 }
 
 /// Largest two scatter eigenvalues of a run of points and its principal direction.
@@ -102,23 +131,46 @@ struct Fit {
 }
 
 impl Fit {
-    /// Straight within `ratio` of the spread plus the sensor noise.
-    fn is_straight(&self, ratio: f64, noise_m: f64) -> bool {
-        self.l2 < ratio * self.l1 + noise_m * noise_m
+    /// Straight within `ratio` of the spread plus an RMS deviation of `dev_m`.
+    fn is_straight(&self, ratio: f64, dev_m: f64) -> bool {
+        self.l2 < ratio * self.l1 + dev_m * dev_m
     }
 }
 
 /// Analyses one channel in time order; one [`PointEval`] per point.
 pub(crate) fn analyze(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<PointEval> {
-    let mut ev = vec![PointEval::default(); pts.len()];
     let seg = segment_ids(pts, cfg);
+    let mut ev: Vec<PointEval> = (0..pts.len())
+        .map(|i| PointEval {
+            half: half_window(pts, &seg, i, cfg),
+            ..Default::default()
+        })
+        .collect();
     let prefix = Prefix::new(pts);
     mark_jumps(pts, &seg, &prefix, cfg, &mut ev);
     for i in 0..pts.len() {
         scatter_test(pts, &seg, &prefix, cfg, i, &mut ev);
     }
-    suppress_non_max_lines(&mut ev, cfg.half_window);
+    suppress_non_max_lines(&mut ev);
     ev
+}
+
+/// Neighbours per side so that an arm spans about `arm_length_m` (a fixed point count would
+/// span a few centimetres at short range, where range noise hides any corner).
+fn half_window(pts: &[ChannelPt], seg: &[usize], i: usize, cfg: &ChannelConfig) -> usize {
+    let gap = |a: usize, b: usize| -> Option<f64> {
+        (seg.get(a)? == seg.get(b)?).then_some((pts.get(a)?.p - pts.get(b)?.p).norm())
+    };
+    let steps: Vec<f64> = [i.checked_sub(1).and_then(|j| gap(j, i)), gap(i, i + 1)]
+        .into_iter()
+        .flatten()
+        .collect();
+    let spacing = steps.iter().sum::<f64>() / steps.len().max(1) as f64;
+    let lo = cfg.min_half_window.max(2);
+    if spacing <= 0.0 {
+        return lo;
+    }
+    ((cfg.arm_length_m / spacing).ceil() as usize).clamp(lo, cfg.max_half_window.max(lo))
 }
 
 /// Kind of discontinuity between consecutive points.
@@ -175,7 +227,8 @@ fn mark_jumps(
             (i + 1, i, false)
         };
         mark_occluded(seg, far, !dir_back, cfg.occlusion_margin, ev);
-        if let Some(arm) = arm_range(seg, near, cfg.half_window, dir_back)
+        let half = ev.get(near).map_or(cfg.min_half_window, |e| e.half);
+        if let Some(arm) = arm_range(seg, near, half, dir_back)
             && arm_is_clean(pts, prefix, arm, near, cfg)
             && let Some(e) = ev.get_mut(near)
         {
@@ -227,7 +280,8 @@ fn arm_is_clean(
     let Some(fit) = prefix.line_fit(lo, hi) else {
         return false;
     };
-    fit.is_straight(cfg.arm_max_ratio, cfg.noise_m) && !is_grazing(pts, at, &fit.dir, cfg)
+    fit.is_straight(cfg.arm_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m)
+        && !is_grazing(pts, at, &fit.dir, cfg)
 }
 
 fn is_grazing(pts: &[ChannelPt], at: usize, dir: &Vector3<f64>, cfg: &ChannelConfig) -> bool {
@@ -244,7 +298,9 @@ fn scatter_test(
     i: usize,
     ev: &mut [PointEval],
 ) {
-    let k = cfg.half_window;
+    let Some(k) = ev.get(i).map(|e| e.half) else {
+        return;
+    };
     let (Some(left), Some(right)) = (arm_range(seg, i, k, true), arm_range(seg, i, k, false))
     else {
         return;
@@ -260,11 +316,10 @@ fn scatter_test(
     if !e.usable || e.label.is_some() {
         return;
     }
-    // "Bent" must beat the noise clearly (2 sigma); "straight" allows 1 sigma.
-    let bent = !fit.is_straight(cfg.edge_min_ratio, 2.0 * cfg.noise_m);
+    let bent = !fit.is_straight(cfg.edge_min_ratio, BENT_SIGMAS * cfg.noise_m);
     if bent && is_corner(pts, prefix, left, right, i, cfg) {
         e.label = Some(FeatureLabel::Line);
-    } else if fit.is_straight(cfg.plane_max_ratio, cfg.noise_m) {
+    } else if fit.is_straight(cfg.plane_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m) {
         e.plane_score = Some(e.bend);
     }
 }
@@ -283,24 +338,24 @@ fn is_corner(
     ) else {
         return false;
     };
-    l.is_straight(cfg.arm_max_ratio, cfg.noise_m)
-        && r.is_straight(cfg.arm_max_ratio, cfg.noise_m)
+    l.is_straight(cfg.arm_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m)
+        && r.is_straight(cfg.arm_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m)
         && l.dir.dot(&r.dir).abs() < cfg.edge_max_cos
         && !is_grazing(pts, i, &l.dir, cfg)
         && !is_grazing(pts, i, &r.dir, cfg)
 }
 
-/// Keeps a line edge only where its bend is the largest among line edges within `half` points
+/// Keeps a line edge only where its bend is the largest among line edges within its window
 /// (ties go to the earlier point), so one corner crossing gives one edge per channel.
-fn suppress_non_max_lines(ev: &mut [PointEval], half: usize) {
+fn suppress_non_max_lines(ev: &mut [PointEval]) {
     let is_line = |e: &PointEval| e.label == Some(FeatureLabel::Line);
     let keep: Vec<bool> = (0..ev.len())
         .map(|i| {
             let Some(e) = ev.get(i).filter(|e| is_line(e)) else {
                 return false;
             };
-            let lo = i.saturating_sub(half);
-            let hi = (i + half).min(ev.len().saturating_sub(1));
+            let lo = i.saturating_sub(e.half);
+            let hi = (i + e.half).min(ev.len().saturating_sub(1));
             (lo..=hi).all(|j| {
                 ev.get(j)
                     .is_none_or(|o| !is_line(o) || o.bend < e.bend || (o.bend == e.bend && j >= i))
@@ -369,4 +424,31 @@ fn select_sector(
             .take(cfg.max_planes_per_sector)
             .map(|(_, i)| i),
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closed_form_eigenvalues_match_nalgebra() {
+        let m = Matrix3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 0.01);
+        let mut want: Vec<f64> = nalgebra::SymmetricEigen::new(m)
+            .eigenvalues
+            .iter()
+            .copied()
+            .collect();
+        want.sort_by(|a, b| b.total_cmp(a));
+        let got = sym3_eigenvalues(&m);
+        for (g, w) in got.iter().zip(&want) {
+            assert!((g - w).abs() < 1e-12, "{got:?} vs {want:?}");
+        }
+        // a straight run: one eigenvalue, two (near) zeros
+        let line = Vector3::new(1.0, 2.0, 3.0);
+        let e = sym3_eigenvalues(&(line * line.transpose()));
+        assert!(
+            (e[0] - 14.0).abs() < 1e-9 && e[1].abs() < 1e-6 && e[2].abs() < 1e-6,
+            "{e:?}"
+        );
+    }
 }

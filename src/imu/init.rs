@@ -123,9 +123,9 @@ impl Prefix {
     }
 }
 
-/// Initializes from decoded samples (sorted by time, accelerations still raw). The times are
-/// only used for window lengths and reported unchanged (pass `sync::Sweep::imu` samples, or
-/// raw ones in the sensor clock).
+/// Initializes from decoded samples (sorted by time, accelerations still raw, stamps as
+/// decoded). The times are only used for window lengths; the window is reported with the
+/// rig's IMU offset applied, like [`super::to_measurements`].
 pub fn initialize(
     samples: &[ImuSample],
     calib: &ImuCalib,
@@ -133,11 +133,10 @@ pub fn initialize(
 ) -> Result<ImuInit> {
     let span = search_span(samples, params)?;
     let best = quietest_window(span, params)?;
-    let scale = accel_scale(
-        calib.accel_unit,
-        calib.gravity_m_s2,
-        Some(best.accel_mean.norm()),
-    )?;
+    let window = span
+        .get(best.first..best.first + best.count)
+        .unwrap_or(span);
+    let scale = accel_scale(calib.accel_unit, calib.gravity_m_s2, window)?;
     let rot = calib.body_from_imu.rotation;
     let accel = rot * (best.accel_mean * scale);
     let gyro = rot * best.gyro_mean;
@@ -153,8 +152,8 @@ pub fn initialize(
         world_from_body: gravity_aligned(&accel),
         bias: Bias { gyro, accel: along },
         accel_scale: scale,
-        window_start: first,
-        window_end: last,
+        window_start: first.offset_secs(calib.time_offset_s),
+        window_end: last.offset_secs(calib.time_offset_s),
         samples_used: best.count,
         gyro_std_rad_s: best.gyro_std,
         accel_std_m_s2: accel_std,

@@ -81,45 +81,27 @@ pub fn gravity_world(magnitude_m_s2: f64) -> Vector3<f64> {
 
 /// The factor turning raw accelerometer values into m/s^2.
 ///
-/// `AccelUnit::Auto` decides from `stationary_norm_raw` (the mean raw accelerometer norm of a
-/// quiet stretch): a norm near 1 means the sensor reports g, near `gravity_m_s2` means m/s^2.
-/// The decision boundary is the geometric mean sqrt(g), so anything implausible for both fails.
-pub fn accel_scale(
-    unit: AccelUnit,
-    gravity_m_s2: f64,
-    stationary_norm_raw: Option<f64>,
-) -> Result<f64> {
-    match unit {
-        AccelUnit::G => Ok(gravity_m_s2),
-        AccelUnit::MetersPerSecond2 => Ok(1.0),
-        AccelUnit::Auto => {
-            let n = stationary_norm_raw.ok_or_else(|| {
-                Error::Input("accel_unit = auto needs a stationary stretch of IMU data".into())
-            })?;
-            auto_scale(n, gravity_m_s2)
-        }
-    }
+/// `AccelUnit::Auto` is resolved from `stationary` (samples of a quiet stretch) by the one
+/// detection rule of the code base, [`crate::decode::detect_accel_unit`] (median norm about 1
+/// means g, about 9.8 means m/s^2, anything else is an error).
+pub fn accel_scale(unit: AccelUnit, gravity_m_s2: f64, stationary: &[ImuSample]) -> Result<f64> {
+    let resolved = match unit {
+        AccelUnit::Auto => crate::decode::detect_accel_unit(stationary)
+            .map_err(|e| Error::Input(format!("IMU accelerometer unit: {e}")))?,
+        u => u,
+    };
+    Ok(match resolved {
+        AccelUnit::MetersPerSecond2 => 1.0,
+        _ => gravity_m_s2,
+    })
 }
 
-fn auto_scale(norm_raw: f64, gravity_m_s2: f64) -> Result<f64> {
-    let plausible_g = (0.5..2.0).contains(&norm_raw);
-    let plausible_si = (0.5 * gravity_m_s2..2.0 * gravity_m_s2).contains(&norm_raw);
-    match (plausible_g, plausible_si) {
-        (true, false) => Ok(gravity_m_s2),
-        (false, true) => Ok(1.0),
-        _ => Err(Error::Input(format!(
-            "cannot tell the accelerometer unit from a stationary norm of {norm_raw:.4} \
-             (expected about 1 for g or about {gravity_m_s2:.3} for m/s^2); set accel_unit in the rig"
-        ))),
-    }
-}
-
-/// Converts decoded samples into SI body-frame measurements: acceleration scaled by `scale`
-/// (see [`accel_scale`]), both vectors rotated by `body_from_imu` (identity when body = IMU, the
-/// convention; a lever arm would need angular acceleration and is not compensated). Times are
-/// kept: the samples must already be in the reference clock (`sync::Sweep::imu` is; the
-/// synchronizer applies the rig's `time_offset_s`). Non-finite samples are skipped and counted
-/// in the second return value.
+/// Converts decoded samples into SI body-frame measurements: the IMU's rig offset applied
+/// (`t_imu = t_sensor + time_offset_s`; this is the single place it is applied, the
+/// synchronizer passes IMU stamps through), acceleration scaled by `scale` (see
+/// [`accel_scale`]), both vectors rotated by `body_from_imu` (identity when body = IMU, the
+/// convention; a lever arm would need angular acceleration and is not compensated).
+/// Non-finite samples are skipped and counted in the second return value.
 pub fn to_measurements(
     samples: &[ImuSample],
     calib: &ImuCalib,
@@ -136,7 +118,7 @@ pub fn to_measurements(
             continue;
         }
         out.push(ImuMeasurement {
-            t: s.t,
+            t: s.t.offset_secs(calib.time_offset_s),
             gyro: Gyro(rot * s.gyro_rad_s),
             accel: Accel(rot * (s.accel_raw * scale)),
         });
@@ -151,11 +133,21 @@ mod tests {
     #[test]
     fn auto_unit_detection() {
         let g = 9.80665;
-        assert_eq!(accel_scale(AccelUnit::Auto, g, Some(1.01)).unwrap(), g);
-        assert_eq!(accel_scale(AccelUnit::Auto, g, Some(9.79)).unwrap(), 1.0);
-        assert!(accel_scale(AccelUnit::Auto, g, Some(3.0)).is_err());
-        assert!(accel_scale(AccelUnit::Auto, g, None).is_err());
-        assert_eq!(accel_scale(AccelUnit::G, g, None).unwrap(), g);
+        let at = |norm: f64| {
+            vec![
+                ImuSample {
+                    t: Stamp(0),
+                    gyro_rad_s: Vector3::zeros(),
+                    accel_raw: Vector3::new(0.0, 0.0, norm)
+                };
+                3
+            ]
+        };
+        assert_eq!(accel_scale(AccelUnit::Auto, g, &at(1.01)).unwrap(), g);
+        assert_eq!(accel_scale(AccelUnit::Auto, g, &at(9.79)).unwrap(), 1.0);
+        assert!(accel_scale(AccelUnit::Auto, g, &at(3.0)).is_err());
+        assert!(accel_scale(AccelUnit::Auto, g, &[]).is_err());
+        assert_eq!(accel_scale(AccelUnit::G, g, &[]).unwrap(), g);
     }
 
     #[test]
