@@ -9,7 +9,7 @@
 use super::file::RandomAccess;
 use super::merge::{Block, BlockLoader};
 use super::topics::TopicTable;
-use super::{BlockSource, Encoding, RawMessage, bag_err, stamp_u64};
+use super::{BlockSource, Encoding, Payload, RawMessage, bag_err, stamp_u64};
 use crate::error::Result;
 use crate::time::Stamp;
 use ::mcap::records::{ChunkHeader, Record};
@@ -212,11 +212,10 @@ fn indexed_scan(
     let mut blocks = Vec::new();
     for ci in &s.chunk_indexes {
         let mut present = Vec::new();
-        for (&chan, &off) in &ci.message_index_offsets {
+        for (chan, times) in chunk_index_times(file, ci)? {
             let Some(&topic) = channels.get(&chan) else {
                 continue;
             };
-            let times = message_index_times(file, off)?;
             if let (Some(&a), Some(&b)) = (times.iter().min(), times.iter().max()) {
                 table.add(topic, times.len() as u64, stamp_u64(a), stamp_u64(b));
                 present.push(topic);
@@ -254,26 +253,49 @@ fn unusable_index(file: &RandomAccess, s: &::mcap::Summary) -> Option<String> {
     })
 }
 
-/// Log times listed by the message index record at `offset`.
-fn message_index_times(file: &RandomAccess, offset: u64) -> Result<Vec<u64>> {
-    let head = file.read(offset, 9, "message index record")?;
-    let (op, len) = op_len(&head);
-    if op != OP_MESSAGE_INDEX {
-        return Err(bag_err(
-            file.path(),
-            format!("byte {offset}: expected a message index record, found opcode 0x{op:02x}"),
-        ));
+/// Log times per channel from a chunk's message index records, read in one go (they follow
+/// the chunk back to back, `message_index_length` bytes in all).
+fn chunk_index_times(
+    file: &RandomAccess,
+    ci: &::mcap::records::ChunkIndex,
+) -> Result<BTreeMap<u16, Vec<u64>>> {
+    let start = ci
+        .message_index_offsets
+        .values()
+        .copied()
+        .min()
+        .unwrap_or(0);
+    let region = file.read(start, ci.message_index_length, "message index records")?;
+    let mut out = BTreeMap::new();
+    for (&chan, &off) in &ci.message_index_offsets {
+        let rel = usize::try_from(off - start).unwrap_or(usize::MAX);
+        let bad = || {
+            bag_err(
+                file.path(),
+                format!("byte {off}: malformed message index record"),
+            )
+        };
+        let head = rel.checked_add(9).and_then(|e| region.get(rel..e));
+        let head = head.ok_or_else(bad)?;
+        let (op, len) = op_len(head);
+        let body = usize::try_from(len)
+            .ok()
+            .and_then(|l| region.get(rel + 9..(rel + 9).checked_add(l)?));
+        // (rel + 9 cannot overflow: `head` above proved rel + 9 <= region.len().)
+        let body = body.filter(|_| op == OP_MESSAGE_INDEX).ok_or_else(bad)?;
+        let times = body
+            .get(6..)
+            .unwrap_or(&[])
+            .chunks_exact(16)
+            .map(|e| {
+                let mut t = [0u8; 8];
+                t.copy_from_slice(&e[..8]);
+                u64::from_le_bytes(t)
+            })
+            .collect();
+        out.insert(chan, times);
     }
-    let body = file.read(offset + 9, len, "message index record")?;
-    let entries = body.get(6..).unwrap_or(&[]);
-    Ok(entries
-        .chunks_exact(16)
-        .map(|e| {
-            let mut t = [0u8; 8];
-            t.copy_from_slice(&e[..8]);
-            u64::from_le_bytes(t)
-        })
-        .collect())
+    Ok(out)
 }
 
 fn op_len(head: &[u8]) -> (u8, u64) {
@@ -518,18 +540,19 @@ impl McapLoader {
         check_chunk(&self.file, &header, key)?;
         let mut out = Vec::new();
         if let Some(records) = self.fast_decompress(&header, &data, key)? {
+            let records = Arc::new(records.into_owned());
             self.messages_in(&records, key, wanted, &mut out)?;
             return Ok(out);
         }
         for_each_chunk_record(&self.file, &header, &data, key, |rec| {
-            if let Record::Message { header: m, data } = rec {
-                if let Some(topic) = self.keep(m.channel_id, wanted) {
-                    out.push(RawMessage {
-                        topic,
-                        log_time: stamp_u64(m.log_time),
-                        data: data.into_owned(),
-                    });
-                }
+            if let Record::Message { header: m, data } = rec
+                && let Some(topic) = self.keep(m.channel_id, wanted)
+            {
+                out.push(RawMessage {
+                    topic,
+                    log_time: stamp_u64(m.log_time),
+                    data: data.into_owned().into(),
+                });
             }
         })?;
         Ok(out)
@@ -561,7 +584,7 @@ impl McapLoader {
     /// channel u16, sequence u32, log_time u64, publish_time u64, then the payload.
     fn messages_in(
         &self,
-        buf: &[u8],
+        buf: &Arc<Vec<u8>>,
         key: u64,
         wanted: &[bool],
         out: &mut Vec<RawMessage>,
@@ -588,7 +611,7 @@ impl McapLoader {
                     out.push(RawMessage {
                         topic,
                         log_time: stamp_u64(u64::from_le_bytes(t)),
-                        data: body[22..].to_vec(),
+                        data: Payload::shared(buf, p + 9 + 22..p + 9 + body.len()),
                     });
                 }
             }
@@ -606,14 +629,14 @@ impl McapLoader {
             let body_end = (p as u64 + 9).saturating_add(len).min(buf.len() as u64) as usize;
             if op == OP_MESSAGE {
                 let rec = parse(&self.file, op, &buf[p + 9..body_end], key + p as u64)?;
-                if let Record::Message { header: m, data } = rec {
-                    if let Some(topic) = self.keep(m.channel_id, wanted) {
-                        out.push(RawMessage {
-                            topic,
-                            log_time: stamp_u64(m.log_time),
-                            data: data.into_owned(),
-                        });
-                    }
+                if let Record::Message { header: m, data } = rec
+                    && let Some(topic) = self.keep(m.channel_id, wanted)
+                {
+                    out.push(RawMessage {
+                        topic,
+                        log_time: stamp_u64(m.log_time),
+                        data: data.into_owned().into(),
+                    });
                 }
             }
             p = body_end;
