@@ -82,7 +82,7 @@ fn rewrite(src: &Path, dst: &Path, mut edit: impl FnMut(&str, u64, Vec<u8>) -> O
     for m in source.messages(&all) {
         let m = m.expect("message");
         let topic = &topics[m.topic].name;
-        let Some((log_time, data)) = edit(topic, m.log_time.0 as u64, m.data) else {
+        let Some((log_time, data)) = edit(topic, m.log_time.0 as u64, m.data.to_vec()) else {
             continue;
         };
         seq += 1;
