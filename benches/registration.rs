@@ -7,6 +7,7 @@
 //!   (the "under 10 s" budget; bag decoding not included).
 //!
 //! `cargo bench --bench registration` (set `DIVAN_THREADS`/`RAYON_NUM_THREADS` as needed).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -20,7 +21,9 @@ fn main() {
     divan::main();
 }
 
-fn pair() -> Option<(Vec<nalgebra::Vector3<f64>>, Vec<nalgebra::Vector3<f64>>)> {
+type Cloud = Vec<nalgebra::Vector3<f64>>;
+
+fn pair() -> Option<(Cloud, Cloud)> {
     let dir = common::realdata_file("registration_pairs/small_gicp")?;
     Some((
         read_xyz(&dir.join("target.ply")).ok()?,

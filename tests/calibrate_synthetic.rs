@@ -3,6 +3,7 @@
 //! LiDAR, with 1 cm range noise, IMU noise, a 3 s still start and 8 s of rotating motion, and
 //! per-LiDAR clock offsets. Checks the recovered `body_from_velodyne` (1 cm / 0.1 deg) and the
 //! offsets (2 ms) from an identity guess and from a guess 30 cm / 10 deg off, and the refusals.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 

@@ -1,6 +1,7 @@
 //! GICP on real scan pairs against small_gicp 1.0.1 (PyPI, `num_threads=1`, voxel 0.25 m, max
 //! correspondence 1 m, k = 20; values produced by `scripts/compare_small_gicp.py`), and against
 //! the pairs' stored estimates / ground truth. Skips when `shared/realdata` is absent.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 

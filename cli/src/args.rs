@@ -33,6 +33,9 @@ pub enum Command {
     /// Evaluate estimated trajectories against a ground truth (APE, RPE, end-to-end; agrees
     /// with evo). Exit codes: 0 ok, 1 error, 3 a --max-* bound was crossed.
     Eval(crate::cmd_eval::EvalArgs),
+    /// Calibrate LiDAR extrinsics and clock offsets from a recording (still, then moving) and
+    /// write a rig file. A calibration that fails its checks is refused (exit 1, no file).
+    Calibrate(crate::cmd_calibrate::CalibrateArgs),
     /// Print the default configuration.
     Config {
         #[command(subcommand)]
@@ -53,6 +56,10 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Eval(args) => crate::cmd_eval::run(&args),
+        Command::Calibrate(args) => {
+            crate::cmd_calibrate::run(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Config {
             action: ConfigAction::PrintDefault,
         } => {

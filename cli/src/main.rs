@@ -1,8 +1,9 @@
 //! `mmslam`: the command-line tool. Parsing and dispatch only; the work is in the library.
 
 mod args;
-mod cmd_topics;
+mod cmd_calibrate;
 mod cmd_eval;
+mod cmd_topics;
 
 use clap::Parser;
 use std::io::IsTerminal;

@@ -55,6 +55,14 @@ impl Default for CalibParams {
     }
 }
 
+impl CalibParams {
+    /// Reads parameters from a TOML file (unknown keys are errors; missing keys take defaults).
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        toml::from_str(&text).map_err(|e| Error::Config(format!("{}: {e}", path.display())))
+    }
+}
+
 /// A pose in report form.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PoseReport {

@@ -97,6 +97,10 @@ impl Default for ExtrinsicParams {
                         voxel_size_m: 0.1,
                         max_correspondence_distance_m: 0.25,
                     },
+                    Stage {
+                        voxel_size_m: 0.05,
+                        max_correspondence_distance_m: 0.2,
+                    },
                 ],
                 kernel: RobustKernel::Huber { scale_m: 0.1 },
                 ..GicpParams::default()
@@ -119,6 +123,10 @@ pub struct ExtrinsicQuality {
     pub rmse_m: f64,
     pub condition_number: f64,
     pub min_eigenvalue: f64,
+    /// Largest one-sigma translation uncertainty over the axes (Gauss-Newton), metres.
+    pub translation_std_m: f64,
+    /// Largest one-sigma rotation uncertainty over the axes (Gauss-Newton), degrees.
+    pub rotation_std_deg: f64,
     pub iterations: usize,
     pub converged: bool,
     pub reference_points: usize,
@@ -205,6 +213,7 @@ pub fn estimate(
     let t = PreparedCloud::new(&target, finest, &p.gicp.covariance)?;
     let s = crate::registration::voxel::downsample(&source, finest);
     let (ov, ov_n) = overlap(&t.tree, &s, &r.target_from_source, p.overlap_distance_m);
+    let std = gicp::pose_std(&r).unwrap_or([f64::INFINITY; 6]);
     let q = ExtrinsicQuality {
         fitness: r.fitness,
         overlap: ov,
@@ -212,6 +221,11 @@ pub fn estimate(
         rmse_m: r.rmse_m,
         condition_number: r.condition_number,
         min_eigenvalue: r.min_eigenvalue,
+        translation_std_m: std[3..].iter().fold(0.0, |a: f64, b| a.max(*b)),
+        rotation_std_deg: std[..3]
+            .iter()
+            .fold(0.0, |a: f64, b| a.max(*b))
+            .to_degrees(),
         iterations: r.iterations,
         converged: r.converged,
         reference_points: target.len(),

@@ -5,6 +5,7 @@
 
 pub mod estimate;
 pub mod extrinsic;
+pub mod recording;
 pub mod rig;
 pub mod stationary;
 pub mod time_offset;

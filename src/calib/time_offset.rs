@@ -30,12 +30,18 @@ pub struct TimeOffsetParams {
     pub grid_step_s: f64,
     /// Sweep pairs used (evenly spread over the motion), per LiDAR.
     pub max_pairs: usize,
+    /// Pairs are sweeps `i` and `i + pair_stride`: a longer interval sees a larger change of
+    /// angular rate, so the offset signal grows while the registration noise stays the same.
+    pub pair_stride: usize,
     /// Fewest pairs with an accepted registration.
     pub min_pairs: usize,
     /// Pairs whose registration fits worse than this inlier fraction are dropped.
     pub min_fitness: f64,
-    /// Deskew-register-estimate rounds (the second uses the first round's offset to deskew).
+    /// Deskew-register-estimate rounds (later rounds deskew with the previous offset and
+    /// per-pair velocities).
     pub rounds: usize,
+    /// Pairs whose rotation residual exceeds this multiple of the median are dropped.
+    pub outlier_factor: f64,
     pub min_range_m: f64,
     pub max_range_m: f64,
     pub gicp: GicpParams,
@@ -46,10 +52,12 @@ impl Default for TimeOffsetParams {
         Self {
             search_range_s: 0.25,
             grid_step_s: 0.001,
-            max_pairs: 80,
+            max_pairs: 100,
+            pair_stride: 3,
             min_pairs: 10,
             min_fitness: 0.5,
             rounds: 2,
+            outlier_factor: 3.0,
             min_range_m: 0.5,
             max_range_m: 60.0,
             gicp: GicpParams {
@@ -145,12 +153,13 @@ pub fn mean_time_ns(scan: &LidarScan) -> Option<f64> {
     Some(t0 as f64 + s / scan.points.len() as f64)
 }
 
-/// Points of `scan` rotated to the LiDAR orientation at `t_ref_ns` with the gyro (rotation-only
-/// deskew; the translation during one sweep is neglected).
+/// Points of `scan` moved to the LiDAR pose at `t_ref_ns`: rotation from the gyro, translation
+/// from a constant LiDAR-frame velocity (estimated by the previous round, zero at first).
 fn deskewed(
     scan: &LidarScan,
     t_ref_ns: f64,
     offset_s: f64,
+    velocity: &Vector3<f64>,
     track: &GyroTrack,
     body_from_lidar: &Pose,
     p: &TimeOffsetParams,
@@ -174,7 +183,7 @@ fn deskewed(
                 (Some(a), Some(b)) => r_bl.inverse() * (a.inverse() * b) * r_bl,
                 _ => UnitQuaternion::identity(),
             };
-            Some(corr * v)
+            Some(corr * v + velocity * ((pt.t.0 as f64 - t_ref_ns) * 1e-9))
         })
         .collect()
 }
@@ -185,19 +194,22 @@ struct Pair {
     ta_ns: f64,
     tb_ns: f64,
     rotation: UnitQuaternion<f64>,
+    /// LiDAR-frame velocity from the registered translation, m/s.
+    velocity: Vector3<f64>,
 }
 
 fn register_pair(
     a: &LidarScan,
     b: &LidarScan,
     offset_s: f64,
+    velocity: &Vector3<f64>,
     track: &GyroTrack,
     body_from_lidar: &Pose,
     p: &TimeOffsetParams,
 ) -> Option<Pair> {
     let (ta, tb) = (mean_time_ns(a)?, mean_time_ns(b)?);
-    let pa = deskewed(a, ta, offset_s, track, body_from_lidar, p);
-    let pb = deskewed(b, tb, offset_s, track, body_from_lidar, p);
+    let pa = deskewed(a, ta, offset_s, velocity, track, body_from_lidar, p);
+    let pb = deskewed(b, tb, offset_s, velocity, track, body_from_lidar, p);
     let r_bl = body_from_lidar.rotation;
     let guess_body = track.between(ta + offset_s * 1e9, tb + offset_s * 1e9)?;
     let init = Pose::from_parts(Translation3::identity(), r_bl.inverse() * guess_body * r_bl);
@@ -206,6 +218,7 @@ fn register_pair(
         ta_ns: ta,
         tb_ns: tb,
         rotation: r_bl * r.target_from_source.rotation * r_bl.inverse(),
+        velocity: r.target_from_source.translation.vector / ((tb - ta) * 1e-9).max(1e-3),
     })
 }
 
@@ -257,10 +270,16 @@ fn minimise(
     Some((d, cost(pairs, track, d).0, curv))
 }
 
-/// Consecutive-scan index pairs with both scans outside `still`, evenly thinned to `max`.
-fn pick_pairs(scans: &[&LidarScan], moving: &dyn Fn(&LidarScan) -> bool, max: usize) -> Vec<usize> {
-    let all: Vec<usize> = (1..scans.len())
-        .filter(|&i| moving(scans[i - 1]) && moving(scans[i]))
+/// Scan index pairs `(i - stride, i)` with both scans in motion, evenly thinned to `max`.
+fn pick_pairs(
+    scans: &[&LidarScan],
+    moving: &dyn Fn(&LidarScan) -> bool,
+    max: usize,
+    stride: usize,
+) -> Vec<(usize, usize)> {
+    let all: Vec<(usize, usize)> = (stride..scans.len())
+        .map(|i| (i - stride, i))
+        .filter(|&(a, b)| moving(scans[a]) && moving(scans[b]))
         .collect();
     if all.len() <= max || max == 0 {
         return all;
@@ -282,18 +301,25 @@ pub fn estimate(
     initial_offset_s: f64,
     p: &TimeOffsetParams,
 ) -> Result<TimeOffsetEstimate> {
-    let idx = pick_pairs(scans, moving, p.max_pairs);
+    let idx = pick_pairs(scans, moving, p.max_pairs, p.pair_stride.max(1));
     let mut offset = initial_offset_s;
     let mut out = None;
+    let mut velocities = vec![Vector3::zeros(); idx.len()];
     for _ in 0..p.rounds.max(1) {
-        let pairs: Vec<Pair> = idx
+        let registered: Vec<Option<Pair>> = idx
             .par_iter()
+            .zip(velocities.par_iter())
             .with_min_len(1)
-            .map(|&i| register_pair(scans[i - 1], scans[i], offset, track, body_from_lidar, p))
-            .collect::<Vec<_>>()
-            .into_iter()
-            .flatten()
+            .map(|(&(a, b), v)| {
+                register_pair(scans[a], scans[b], offset, v, track, body_from_lidar, p)
+            })
             .collect();
+        for (v, r) in velocities.iter_mut().zip(&registered) {
+            if let Some(r) = r {
+                *v = r.velocity;
+            }
+        }
+        let pairs = trimmed(registered.into_iter().flatten().collect(), track, offset, p);
         if pairs.len() < p.min_pairs {
             return Err(Error::Calib(format!(
                 "{name}: time offset needs motion: only {} registered sweep pairs outside the stationary segment (need {})",
@@ -311,6 +337,29 @@ pub fn estimate(
         out = Some(summarise(&pairs, d, s, curv));
     }
     out.ok_or_else(|| Error::Calib(format!("{name}: time offset: no estimate")))
+}
+
+/// Drops mis-registered pairs: residual above `outlier_factor` times the median at the
+/// offset that minimises the untrimmed cost.
+fn trimmed(pairs: Vec<Pair>, track: &GyroTrack, center_s: f64, p: &TimeOffsetParams) -> Vec<Pair> {
+    let Some((d, _, _)) = minimise(&pairs, track, center_s, p) else {
+        return pairs;
+    };
+    let res: Vec<f64> = pairs
+        .iter()
+        .map(|pr| cost(std::slice::from_ref(pr), track, d).0.sqrt())
+        .collect();
+    let mut sorted = res.clone();
+    sorted.sort_by(f64::total_cmp);
+    let Some(&median) = sorted.get(sorted.len() / 2) else {
+        return pairs;
+    };
+    pairs
+        .into_iter()
+        .zip(res)
+        .filter(|(_, r)| *r <= p.outlier_factor * median)
+        .map(|(pr, _)| pr)
+        .collect()
 }
 
 fn summarise(pairs: &[Pair], d: f64, s: f64, curv: f64) -> TimeOffsetEstimate {

@@ -78,6 +78,8 @@ pub struct RegistrationResult {
     pub rmse_m: f64,
     /// Gauss-Newton Hessian at the solution (state order rotation, translation).
     pub hessian: Matrix6<f64>,
+    /// Robust cost `sum 0.5 w r^T M r` at the solution.
+    pub cost: f64,
     /// Smallest eigenvalue of `hessian` (degeneracy indicator).
     pub min_eigenvalue: f64,
     /// Largest over smallest eigenvalue of `hessian` (infinite when singular).
@@ -155,6 +157,20 @@ pub fn hessian_conditioning(h: &Matrix6<f64>) -> (f64, f64) {
     (min, cond)
 }
 
+/// One-sigma standard deviations `[rotation rad x3; translation m x3]` of the solution from the
+/// Gauss-Newton covariance `H^-1 s^2`, `s^2 = 2 cost / (n - 6)` (independent residuals assumed,
+/// so optimistic); `None` when `H` is singular.
+pub fn pose_std(r: &RegistrationResult) -> Option<[f64; 6]> {
+    let inv = r.hessian.try_inverse()?;
+    let dof = (r.num_inliers as f64 - 6.0).max(1.0);
+    let s2 = 2.0 * r.cost / dof;
+    let mut out = [0.0; 6];
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = (inv[(k, k)].max(0.0) * s2).sqrt();
+    }
+    Some(out)
+}
+
 /// Packs an optimizer outcome into a [`RegistrationResult`].
 pub fn to_result(
     o: &solver::Optimized,
@@ -175,6 +191,7 @@ pub fn to_result(
         },
         rmse_m: l.rmse_m(),
         hessian: l.hessian,
+        cost: l.cost,
         min_eigenvalue,
         condition_number,
     }
