@@ -59,6 +59,12 @@ pub struct ExtrinsicParams {
     pub max_rmse_m: f64,
     /// Refuse above this Hessian condition number (a degenerate scene: corridor, one plane).
     pub max_condition_number: f64,
+    /// Refuse when the Gauss-Newton one-sigma translation uncertainty of any axis exceeds this,
+    /// metres (too few or too sparse common surfaces in some direction). The estimate assumes
+    /// independent residuals, so it is optimistic: keep it well below the accuracy you need.
+    pub max_translation_std_m: f64,
+    /// The same for rotation, degrees.
+    pub max_rotation_std_deg: f64,
 }
 
 impl Default for ExtrinsicParams {
@@ -106,10 +112,12 @@ impl Default for ExtrinsicParams {
                 ..GicpParams::default()
             },
             overlap_distance_m: 0.2,
-            min_overlap: 0.15,
+            min_overlap: 0.05,
             min_overlap_points: 300,
             max_rmse_m: 0.1,
             max_condition_number: 1e4,
+            max_translation_std_m: 0.005,
+            max_rotation_std_deg: 0.1,
         }
     }
 }
@@ -263,6 +271,16 @@ pub fn check(name: &str, q: &ExtrinsicQuality, p: &ExtrinsicParams) -> Result<()
         return fail(format!(
             "degenerate geometry: Hessian condition number {:.3e} > {:.1e} (the common view lacks planes in three directions)",
             q.condition_number, p.max_condition_number
+        ));
+    }
+    if q.translation_std_m > p.max_translation_std_m || q.rotation_std_deg > p.max_rotation_std_deg
+    {
+        return fail(format!(
+            "poorly constrained: 1-sigma uncertainty {:.1} mm / {:.3} deg exceeds {:.1} mm / {:.3} deg (too few common points, or surfaces in too few directions; record longer still, closer to structure)",
+            q.translation_std_m * 1e3,
+            q.rotation_std_deg,
+            p.max_translation_std_m * 1e3,
+            p.max_rotation_std_deg
         ));
     }
     Ok(())
