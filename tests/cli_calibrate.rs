@@ -50,5 +50,9 @@ fn good_recording_writes_a_rig_and_json_report() {
     let rig = mmslam::calib::Rig::load(&out).unwrap();
     let truth = mmslam::calib::Rig::load(&ci.join("rig.toml")).unwrap();
     let e = truth.lidars[1].body_from_lidar.inverse() * rig.lidars[1].body_from_lidar;
-    assert!(e.translation.vector.norm() < 0.01, "{}", e.translation.vector.norm());
+    assert!(
+        e.translation.vector.norm() < 0.01,
+        "{}",
+        e.translation.vector.norm()
+    );
 }

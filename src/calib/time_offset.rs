@@ -16,6 +16,7 @@ use crate::error::{Error, Result};
 use crate::geom::Pose;
 use crate::geom::lie::{exp_so3, log_so3};
 use crate::registration::gicp::{self, GicpParams, RobustKernel, Stage};
+use crate::registration::solver::SolverParams;
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -30,9 +31,12 @@ pub struct TimeOffsetParams {
     pub grid_step_s: f64,
     /// Sweep pairs used (evenly spread over the motion), per LiDAR.
     pub max_pairs: usize,
-    /// Pairs are sweeps `i` and `i + pair_stride`: a longer interval sees a larger change of
-    /// angular rate, so the offset signal grows while the registration noise stays the same.
+    /// Pairs are sweeps `i - s` and `i` with the largest `s <= pair_stride` whose gyro rotation
+    /// stays below `max_pair_rotation_deg`: a longer interval sees a larger change of angular
+    /// rate, so the offset signal grows while the registration noise stays the same, but too
+    /// much rotation leaves a narrow field of view without overlap.
     pub pair_stride: usize,
+    pub max_pair_rotation_deg: f64,
     /// Fewest pairs with an accepted registration.
     pub min_pairs: usize,
     /// Pairs whose registration fits worse than this inlier fraction are dropped.
@@ -52,8 +56,9 @@ impl Default for TimeOffsetParams {
         Self {
             search_range_s: 0.25,
             grid_step_s: 0.001,
-            max_pairs: 100,
+            max_pairs: 60,
             pair_stride: 3,
+            max_pair_rotation_deg: 15.0,
             min_pairs: 10,
             min_fitness: 0.5,
             rounds: 2,
@@ -61,17 +66,20 @@ impl Default for TimeOffsetParams {
             min_range_m: 0.5,
             max_range_m: 60.0,
             gicp: GicpParams {
-                stages: vec![
-                    Stage {
-                        voxel_size_m: 0.5,
-                        max_correspondence_distance_m: 1.0,
-                    },
-                    Stage {
-                        voxel_size_m: 0.2,
-                        max_correspondence_distance_m: 0.4,
-                    },
-                ],
+                // One stage: the gyro gives the rotation to a fraction of a degree already.
+                stages: vec![Stage {
+                    voxel_size_m: 0.25,
+                    max_correspondence_distance_m: 0.5,
+                }],
                 kernel: RobustKernel::Huber { scale_m: 0.1 },
+                // The gyro gives a close initial rotation; a few iterations suffice and bound
+                // the cost per pair (100 pairs x 2 rounds per LiDAR).
+                solver: SolverParams {
+                    max_iterations: 12,
+                    rotation_eps_rad: 2e-5,
+                    translation_eps_m: 1e-4,
+                    ..SolverParams::default()
+                },
                 ..GicpParams::default()
             },
         }
@@ -270,22 +278,41 @@ fn minimise(
     Some((d, cost(pairs, track, d).0, curv))
 }
 
-/// Scan index pairs `(i - stride, i)` with both scans in motion, evenly thinned to `max`.
+/// Scan index pairs `(i - s, i)`, both in motion, with the largest `s <= p.pair_stride` whose
+/// gyro rotation (at `offset_s`) is at most `p.max_pair_rotation_deg`; evenly thinned to
+/// `p.max_pairs`.
 fn pick_pairs(
     scans: &[&LidarScan],
     moving: &dyn Fn(&LidarScan) -> bool,
-    max: usize,
-    stride: usize,
+    track: &GyroTrack,
+    offset_s: f64,
+    p: &TimeOffsetParams,
 ) -> Vec<(usize, usize)> {
-    let all: Vec<(usize, usize)> = (stride..scans.len())
-        .map(|i| (i - stride, i))
-        .filter(|&(a, b)| moving(scans[a]) && moving(scans[b]))
+    let off = offset_s * 1e9;
+    let max_rot = p.max_pair_rotation_deg.to_radians();
+    let fits = |a: usize, b: usize| -> bool {
+        let (Some(ta), Some(tb)) = (mean_time_ns(scans[a]), mean_time_ns(scans[b])) else {
+            return false;
+        };
+        moving(scans[a])
+            && moving(scans[b])
+            && track
+                .between(ta + off, tb + off)
+                .is_some_and(|q| q.angle() <= max_rot)
+    };
+    let all: Vec<(usize, usize)> = (1..scans.len())
+        .filter_map(|i| {
+            (1..=p.pair_stride.max(1).min(i))
+                .rev()
+                .find(|&s| fits(i - s, i))
+                .map(|s| (i - s, i))
+        })
         .collect();
-    if all.len() <= max || max == 0 {
+    if all.len() <= p.max_pairs || p.max_pairs == 0 {
         return all;
     }
-    (0..max)
-        .filter_map(|k| all.get(k * all.len() / max))
+    (0..p.max_pairs)
+        .filter_map(|k| all.get(k * all.len() / p.max_pairs))
         .copied()
         .collect()
 }
@@ -301,7 +328,7 @@ pub fn estimate(
     initial_offset_s: f64,
     p: &TimeOffsetParams,
 ) -> Result<TimeOffsetEstimate> {
-    let idx = pick_pairs(scans, moving, p.max_pairs, p.pair_stride.max(1));
+    let idx = pick_pairs(scans, moving, track, initial_offset_s, p);
     let mut offset = initial_offset_s;
     let mut out = None;
     let mut velocities = vec![Vector3::zeros(); idx.len()];
