@@ -77,12 +77,8 @@ impl Problem {
         let layout = self.layout();
         let initial_cost = self.cost()?;
         if layout.dim == 0 || self.factors().is_empty() {
-            return Ok(report(
-                0,
-                initial_cost,
-                initial_cost,
-                Termination::NothingToDo,
-            ));
+            let t = Termination::NothingToDo;
+            return Ok(report(0, initial_cost, initial_cost, t));
         }
         let blocks = factor_blocks(self, &layout);
         let mut sys = self.assemble_with(&blocks, layout.dim)?;
@@ -90,7 +86,7 @@ impl Problem {
             .ok_or_else(|| {
                 Error::Input("solver: could not analyse the Hessian structure".into())
             })?;
-        let mut state = LmState {
+        let mut st = LmState {
             lambda: params.initial_lambda,
             nu: 2.0,
             cost: initial_cost,
@@ -100,31 +96,23 @@ impl Problem {
                 return Ok(report(
                     it,
                     initial_cost,
-                    state.cost,
+                    st.cost,
                     Termination::GradientTolerance,
                 ));
             }
-            match self.lm_step(&layout, &solver, &sys, &mut state, params)? {
-                Step::Accepted { converged: Some(t) } => {
-                    return Ok(report(it + 1, initial_cost, state.cost, t));
-                }
-                Step::Accepted { converged: None } => {
-                    sys = self.assemble_with(&blocks, layout.dim)?
-                }
-                Step::GaveUp => {
-                    return Ok(report(
-                        it + 1,
-                        initial_cost,
-                        state.cost,
-                        Termination::LambdaTooLarge,
-                    ));
-                }
+            let stop = match self.lm_step(&layout, &solver, &sys, &mut st, params)? {
+                Step::Accepted { converged } => converged,
+                Step::GaveUp => Some(Termination::LambdaTooLarge),
+            };
+            if let Some(t) = stop {
+                return Ok(report(it + 1, initial_cost, st.cost, t));
             }
+            sys = self.assemble_with(&blocks, layout.dim)?;
         }
         Ok(report(
             params.max_iterations,
             initial_cost,
-            state.cost,
+            st.cost,
             Termination::MaxIterations,
         ))
     }
