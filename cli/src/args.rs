@@ -30,6 +30,9 @@ pub enum Command {
     /// Estimate the trajectory and build the map: writes trajectory.tum, map.ply, map.laz and
     /// run.json into --out.
     Run(crate::cmd_run::RunArgs),
+    /// Calibrate LiDAR extrinsics and clock offsets from a recording (still, then moving) and
+    /// write a rig file. A calibration that fails its checks is refused (exit 1, no file).
+    Calibrate(crate::cmd_calibrate::CalibrateArgs),
     /// Print the default configuration.
     Config {
         #[command(subcommand)]
@@ -52,6 +55,10 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(args) => crate::cmd_eval::run(&args),
         Command::Run(args) => {
             crate::cmd_run::run(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Calibrate(args) => {
+            crate::cmd_calibrate::run(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Config {
