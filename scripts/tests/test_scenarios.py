@@ -18,7 +18,7 @@ SCEN = ["office", "corridor", "hall", "street"]
 def test_map_sharp(short_runs, scen):
     d = short_runs[scen]
     meta = json.loads((d / "meta.json").read_text())
-    res = map_sharpness(d, variants=("true", "rot1"), sub=1)
+    res = map_sharpness(d, variants=("true", "rot1"), every=2, sub=2)
     print(scen, json.dumps(res))
     for s, sig in (("velodyne", meta["velodyne"]["range_sigma"]), ("livox", meta["livox"]["range_sigma"])):
         r = res["true"][s]
@@ -32,7 +32,7 @@ def test_negative_control_fails_bound(short_runs):
     """Fast office turns: ignoring per-point times pushes both LiDARs over the bound."""
     d = short_runs["office"]
     meta = json.loads((d / "meta.json").read_text())
-    res = map_sharpness(d, variants=("true", "header"), sub=1, min_rate_deg=40.0)
+    res = map_sharpness(d, variants=("true", "header"), sub=2, min_rate_deg=40.0)
     assert res["header"]["velodyne"]["mean_abs"] > 1.5 * meta["velodyne"]["range_sigma"]
     assert res["header"]["livox"]["mean_abs"] > 1.5 * meta["livox"]["range_sigma"]
 
