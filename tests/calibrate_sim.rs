@@ -4,7 +4,7 @@
 //! with all initial offsets zero.
 //!
 //! - `office_short` from the CI set (`bash scripts/gen_scenarios.sh --ci`, written to
-//!   `data/sim_ci/`, or `$MMSLAM_SIM_CI`): the full acceptance; skipped when not generated.
+//!   `data/sim-ci/`, or `$MMSLAM_SIM_CI`): the full acceptance; skipped when not generated.
 //! - the committed `testdata/tiny` (480 Livox points per frame, 1 000 Velodyne points per sweep,
 //!   a 6 m x 4 m room whose floor and ceiling the Livox barely sees): too sparse for the bounds
 //!   (GICP lands 1.5-6.5 cm off), and the calibration must say so: it is refused as poorly
@@ -91,7 +91,7 @@ fn both_guesses(bag: &Path, truth: &Rig, b: &Bounds) {
 fn sim_ci(name: &str) -> Option<PathBuf> {
     let dir = std::env::var("MMSLAM_SIM_CI")
         .map(PathBuf::from)
-        .unwrap_or_else(|_| common::repo_dir().join("data/sim_ci"))
+        .unwrap_or_else(|_| common::repo_dir().join("data/sim-ci"))
         .join(name);
     if !dir.join(format!("{name}.bag")).is_file() {
         eprintln!(
@@ -121,7 +121,7 @@ fn office_short_meets_the_acceptance_bounds() {
 fn tiny_is_refused_as_poorly_constrained() {
     let truth = Rig::load(&common::testdata("tiny/rig.toml")).unwrap();
     let mut rep = Reporter::new();
-    let rec = recording::read(&common::testdata("tiny/tiny.bag"), Some(&truth), &mut rep).unwrap();
+    let rec = recording::read(&common::testdata("tiny/tiny.mcap"), Some(&truth), &mut rep).unwrap();
     let e = calibrate(&rec.scans, &rec.imu, &rec.rig, &CalibParams::default()).unwrap_err();
     eprintln!("{e}");
     let msg = e.to_string();

@@ -14,7 +14,7 @@ fn refusal_exits_nonzero_and_writes_nothing() {
     Command::cargo_bin("mmslam")
         .unwrap()
         .arg("calibrate")
-        .arg(common::testdata("tiny/tiny.bag"))
+        .arg(common::testdata("tiny/tiny.mcap"))
         .arg("--rig")
         .arg(common::testdata("tiny/rig.toml"))
         .arg("--out")
@@ -27,9 +27,9 @@ fn refusal_exits_nonzero_and_writes_nothing() {
 
 #[test]
 fn good_recording_writes_a_rig_and_json_report() {
-    let ci = common::repo_dir().join("data/sim_ci/office_short");
+    let ci = common::repo_dir().join("data/sim-ci/office_short");
     if !ci.join("office_short.bag").is_file() {
-        eprintln!("notice: data/sim_ci/office_short not generated; skipping");
+        eprintln!("notice: data/sim-ci/office_short not generated; skipping");
         return;
     }
     let dir = tempfile::tempdir().unwrap();
