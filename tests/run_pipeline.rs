@@ -22,8 +22,14 @@ fn run(bag: &Path, rig: &Rig, options: &RunOptions) -> (RunOutput, Reporter) {
     let mut reporter = Reporter::new();
     let stream = SensorStream::open(bag, Some(rig), &RoleOverrides::default(), &mut reporter)
         .expect("open bag");
-    let out = pipeline::run(&stream, &Config::default(), options, &mut reporter, &mut |_| {})
-        .expect("run completes");
+    let out = pipeline::run(
+        &stream,
+        &Config::default(),
+        options,
+        &mut reporter,
+        &mut |_| {},
+    )
+    .expect("run completes");
     (out, reporter)
 }
 
@@ -53,12 +59,20 @@ fn outputs_are_identical_for_one_and_two_threads() {
     };
     let one = in_pool(1);
     let two = in_pool(2);
-    assert!(one.len() > 1000, "suspiciously small output ({} bytes)", one.len());
+    assert!(
+        one.len() > 1000,
+        "suspiciously small output ({} bytes)",
+        one.len()
+    );
     assert!(one == two, "outputs differ between 1 and 2 threads");
 }
 
 /// Rewrites an MCAP message by message (`edit` may drop or change each), keeping topics.
-fn rewrite(src: &Path, dst: &Path, mut edit: impl FnMut(&str, u64, Vec<u8>) -> Option<(u64, Vec<u8>)>) {
+fn rewrite(
+    src: &Path,
+    dst: &Path,
+    mut edit: impl FnMut(&str, u64, Vec<u8>) -> Option<(u64, Vec<u8>)>,
+) {
     let source = mmslam::bag::open(src).expect("open source");
     let topics = source.topics().to_vec();
     let file = std::fs::File::create(dst).expect("create");
@@ -69,9 +83,7 @@ fn rewrite(src: &Path, dst: &Path, mut edit: impl FnMut(&str, u64, Vec<u8>) -> O
         .expect("writer");
     let mut channels = BTreeMap::new();
     for (i, t) in topics.iter().enumerate() {
-        let schema = w
-            .add_schema(&t.type_name, "ros2msg", b"")
-            .expect("schema");
+        let schema = w.add_schema(&t.type_name, "ros2msg", b"").expect("schema");
         let ch = w
             .add_channel(schema, &t.name, "cdr", &BTreeMap::new())
             .expect("channel");
@@ -143,15 +155,23 @@ fn a_bag_without_imu_runs_lidar_only_with_a_warning() {
     let (bag, rig) = tiny();
     let dir = tempfile::tempdir().unwrap();
     let dst = dir.path().join("no_imu.mcap");
-    rewrite(&bag, &dst, |topic, t, d| (topic != "/livox/imu").then_some((t, d)));
+    rewrite(&bag, &dst, |topic, t, d| {
+        (topic != "/livox/imu").then_some((t, d))
+    });
     let mut reporter = Reporter::new();
     let stream = SensorStream::open(&dst, Some(&rig), &RoleOverrides::default(), &mut reporter);
     // The rig names an IMU topic that the bag lacks: a clear error naming it, or a run without it.
     match stream {
         Err(e) => assert!(e.to_string().contains("/livox/imu"), "{e}"),
         Ok(stream) => {
-            let out = pipeline::run(&stream, &Config::default(), &RunOptions::default(), &mut reporter, &mut |_| {})
-                .expect("run");
+            let out = pipeline::run(
+                &stream,
+                &Config::default(),
+                &RunOptions::default(),
+                &mut reporter,
+                &mut |_| {},
+            )
+            .expect("run");
             assert_finite(&out);
             assert!(warning_kinds(&reporter).contains(&"no_imu".to_string()));
         }
@@ -160,8 +180,16 @@ fn a_bag_without_imu_runs_lidar_only_with_a_warning() {
     no_imu_rig.imu = None;
     let (out, rep) = run(&dst, &no_imu_rig, &RunOptions::default());
     assert_finite(&out);
-    assert!(out.trajectory.len() >= 40, "{} sweeps", out.trajectory.len());
-    assert!(warning_kinds(&rep).contains(&"no_imu".to_string()), "{:?}", warning_kinds(&rep));
+    assert!(
+        out.trajectory.len() >= 40,
+        "{} sweeps",
+        out.trajectory.len()
+    );
+    assert!(
+        warning_kinds(&rep).contains(&"no_imu".to_string()),
+        "{:?}",
+        warning_kinds(&rep)
+    );
 }
 
 #[test]
@@ -176,7 +204,11 @@ fn a_silent_lidar_is_reported_and_the_run_goes_on() {
     });
     let (out, rep) = run(&dst, &rig, &RunOptions::default());
     assert_finite(&out);
-    assert!(warning_kinds(&rep).contains(&"lidar_dropout".to_string()), "{:?}", warning_kinds(&rep));
+    assert!(
+        warning_kinds(&rep).contains(&"lidar_dropout".to_string()),
+        "{:?}",
+        warning_kinds(&rep)
+    );
     // Sweeps keep coming through the gap at the nominal period.
     let in_gap = out
         .trajectory
@@ -199,7 +231,13 @@ fn nan_and_absurd_points_and_time_going_backwards_are_survived() {
                 n_velo += 1;
                 if let Some(r) = cloud_data_range(&d, 22) {
                     for (k, p) in d[r].chunks_exact_mut(22).enumerate() {
-                        let x = if k % 7 == 0 { f32::NAN } else if k % 11 == 0 { 1.0e6 } else { continue };
+                        let x = if k % 7 == 0 {
+                            f32::NAN
+                        } else if k % 11 == 0 {
+                            1.0e6
+                        } else {
+                            continue;
+                        };
                         p[0..4].copy_from_slice(&x.to_le_bytes());
                     }
                 }
@@ -225,7 +263,15 @@ fn nan_and_absurd_points_and_time_going_backwards_are_survived() {
     assert_finite(&out);
     let kinds = warning_kinds(&rep);
     assert!(kinds.contains(&"time_backwards".to_string()), "{kinds:?}");
-    assert!(out.trajectory.len() >= 40, "{} sweeps", out.trajectory.len());
+    assert!(
+        out.trajectory.len() >= 40,
+        "{} sweeps",
+        out.trajectory.len()
+    );
     let map = out.map.render();
-    assert!(map.positions.iter().all(|p| p.iter().all(|v| v.is_finite() && v.abs() < 1e3)));
+    assert!(
+        map.positions
+            .iter()
+            .all(|p| p.iter().all(|v| v.is_finite() && v.abs() < 1e3))
+    );
 }

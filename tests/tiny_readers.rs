@@ -1,0 +1,229 @@
+//! The committed simulator recording (`testdata/tiny`), written by the independent `rosbags`
+//! package in five containers, read by mmslam's own readers: every file has the counts, types and
+//! first log times the simulator recorded in `expected_values.json`, the first VLP-16 cloud, Livox
+//! frame and IMU samples decode to the exact values the simulator wrote, and the prefix formats
+//! hold exactly the first messages of the full MCAP.
+
+mod common;
+
+use mmslam::bag::{self, MessageSource};
+use mmslam::calib::SensorId;
+use mmslam::decode;
+use serde_json::Value;
+use std::collections::BTreeMap;
+
+fn expected() -> Value {
+    let text = std::fs::read_to_string(common::testdata("tiny/expected_values.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+fn first_message(src: &dyn MessageSource, topic: &str) -> bag::RawMessage {
+    let i = src
+        .topic_index(topic)
+        .unwrap_or_else(|| panic!("no topic {topic}"));
+    src.messages(&[i]).next().unwrap().unwrap()
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap()
+}
+
+#[test]
+fn every_container_matches_what_the_simulator_wrote() {
+    let exp = expected();
+    for (name, file) in exp["files"].as_object().unwrap() {
+        let path = common::testdata(&format!("tiny/{}", file["path"].as_str().unwrap()));
+        let src = bag::open(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        for (topic, count) in file["counts"].as_object().unwrap() {
+            let i = src
+                .topic_index(topic)
+                .unwrap_or_else(|| panic!("{name}: no {topic}"));
+            let info = &src.topics()[i];
+            assert_eq!(
+                info.message_count,
+                count.as_u64().unwrap(),
+                "{name} {topic} count"
+            );
+            // rosbags reports ROS 2 style names (`pkg/msg/Type`); ROS 1 containers record `pkg/Type`.
+            let want = file["msgtypes"][topic].as_str().unwrap();
+            assert_eq!(
+                info.type_name.replace("/msg/", "/"),
+                want.replace("/msg/", "/"),
+                "{name} {topic} type"
+            );
+            let first = file["first_log_time_ns"][topic].as_i64().unwrap();
+            assert_eq!(
+                info.first_time.map(|t| t.0),
+                Some(first),
+                "{name} {topic} first log time"
+            );
+            // The iterator agrees with the statistics.
+            assert_eq!(
+                src.messages(&[i]).count() as u64,
+                info.message_count,
+                "{name} {topic}"
+            );
+        }
+        check_velodyne(src.as_ref(), &exp["first_velodyne_points"], name);
+        check_livox(src.as_ref(), &exp["first_livox_lidar"], name);
+        check_imu(src.as_ref(), &exp["first5_livox_imu"], name);
+    }
+}
+
+fn check_velodyne(src: &dyn MessageSource, exp: &Value, ctx: &str) {
+    let m = first_message(src, "/velodyne_points");
+    let info = &src.topics()[m.topic];
+    let d = decode::decode_lidar(&m.data, &info.type_name, &info.encoding, SensorId(1)).unwrap();
+    let stamp = exp["stamp"]["ns"].as_i64().unwrap();
+    assert_eq!(d.scan.header_stamp.0, stamp, "{ctx}");
+    assert_eq!(
+        d.scan.points.len() as u64,
+        exp["width"].as_u64().unwrap(),
+        "{ctx}: dense cloud"
+    );
+    let n = d.scan.points.len();
+    let firsts = exp["first5"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+        .map(|(k, e)| (k, e));
+    let lasts = exp["last5"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+        .map(|(k, e)| (n - 5 + k, e));
+    for (k, e) in firsts.chain(lasts) {
+        let p = &d.scan.points[k];
+        assert_eq!(
+            p.xyz,
+            [f(&e["x"]) as f32, f(&e["y"]) as f32, f(&e["z"]) as f32],
+            "{ctx}: point {k}"
+        );
+        assert_eq!(p.intensity, f(&e["intensity"]) as f32, "{ctx}: point {k}");
+        assert_eq!(
+            i64::from(p.ring),
+            e["ring"].as_i64().unwrap(),
+            "{ctx}: point {k}"
+        );
+        // Per-point time = header stamp + `time` (seconds, f32, relative, mostly negative).
+        let want = stamp as f64 + f(&e["time"]) * 1e9;
+        assert!(
+            (p.t.0 as f64 - want).abs() <= 1.0,
+            "{ctx}: point {k} time {} vs {want}",
+            p.t.0
+        );
+    }
+}
+
+fn check_livox(src: &dyn MessageSource, exp: &Value, ctx: &str) {
+    let m = first_message(src, "/livox/lidar");
+    let info = &src.topics()[m.topic];
+    let d = decode::decode_lidar(&m.data, &info.type_name, &info.encoding, SensorId(0)).unwrap();
+    let timebase = exp["timebase"].as_i64().unwrap();
+    let n_all = exp["point_num"].as_u64().unwrap() as usize;
+    let n_zero = exp["n_zero_points"].as_u64().unwrap() as usize;
+    // Points without a return (all zero, as the driver publishes them) may be dropped.
+    let n = d.scan.points.len();
+    assert!(
+        n == n_all || n == n_all - n_zero,
+        "{ctx}: {n} of {n_all} points ({n_zero} empty)"
+    );
+    let by_time: BTreeMap<i64, &decode::LidarPoint> =
+        d.scan.points.iter().map(|p| (p.t.0, p)).collect();
+    for e in exp["first5"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .chain(exp["last5"].as_array().unwrap())
+    {
+        let t = timebase + e["offset_time"].as_i64().unwrap();
+        if f(&e["x"]) == 0.0 && f(&e["y"]) == 0.0 && f(&e["z"]) == 0.0 {
+            continue;
+        }
+        let p = by_time
+            .get(&t)
+            .unwrap_or_else(|| panic!("{ctx}: no point at timebase + offset {t}"));
+        assert_eq!(
+            p.xyz,
+            [f(&e["x"]) as f32, f(&e["y"]) as f32, f(&e["z"]) as f32],
+            "{ctx}: point at {t}"
+        );
+        assert_eq!(
+            p.intensity,
+            f(&e["reflectivity"]) as f32,
+            "{ctx}: point at {t}"
+        );
+        assert_eq!(
+            i64::from(p.ring),
+            e["line"].as_i64().unwrap(),
+            "{ctx}: point at {t}"
+        );
+    }
+}
+
+fn check_imu(src: &dyn MessageSource, exp: &Value, ctx: &str) {
+    let i = src.topic_index("/livox/imu").unwrap();
+    let info = &src.topics()[i];
+    for (m, e) in src.messages(&[i]).zip(exp.as_array().unwrap()) {
+        let m = m.unwrap();
+        let s = decode::decode_imu(&m.data, &info.type_name, &info.encoding).unwrap();
+        assert_eq!(s.t.0, e["stamp"]["ns"].as_i64().unwrap(), "{ctx}");
+        let g: Vec<f64> = e["angular_velocity"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(f)
+            .collect();
+        let a: Vec<f64> = e["linear_acceleration"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(f)
+            .collect();
+        // serde_json's float parsing may differ from Python's repr in the last bit.
+        for (got, want) in s
+            .gyro_rad_s
+            .iter()
+            .chain(s.accel_raw.iter())
+            .zip(g.iter().chain(&a))
+        {
+            assert!(
+                (got - want).abs() <= 2.0 * f64::EPSILON * want.abs(),
+                "{ctx}: {got} vs {want}"
+            );
+        }
+    }
+}
+
+#[test]
+fn prefix_formats_hold_the_first_messages_of_the_full_recording() {
+    let full = bag::open(&common::testdata("tiny/tiny.mcap")).unwrap();
+    let all: Vec<usize> = (0..full.topics().len()).collect();
+    let reference: Vec<(String, i64)> = full
+        .messages(&all)
+        .map(|m| {
+            let m = m.unwrap();
+            (full.topics()[m.topic].name.clone(), m.log_time.0)
+        })
+        .collect();
+    for rel in [
+        "tiny.bag",
+        "tiny_ros2",
+        "tiny_ros2_sqlite3",
+        "tiny_ros1.mcap",
+    ] {
+        let src = bag::open(&common::testdata(&format!("tiny/{rel}"))).unwrap();
+        let idx: Vec<usize> = (0..src.topics().len()).collect();
+        let got: Vec<(String, i64)> = src
+            .messages(&idx)
+            .map(|m| {
+                let m = m.unwrap();
+                (src.topics()[m.topic].name.clone(), m.log_time.0)
+            })
+            .collect();
+        assert!(got.len() > 50, "{rel}: {} messages", got.len());
+        assert_eq!(got.as_slice(), &reference[..got.len()], "{rel}");
+    }
+}
