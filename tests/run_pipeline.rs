@@ -1,6 +1,7 @@
 //! The whole pipeline on the committed tiny recording: determinism across thread counts, and
 //! damaged inputs (no IMU, a silent LiDAR, NaN and absurd points, time going backwards) that
 //! must run to the end with warnings instead of failing or panicking.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 

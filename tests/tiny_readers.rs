@@ -3,6 +3,7 @@
 //! first log times the simulator recorded in `expected_values.json`, the first VLP-16 cloud, Livox
 //! frame and IMU samples decode to the exact values the simulator wrote, and the prefix formats
 //! hold exactly the first messages of the full MCAP.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
@@ -82,12 +83,7 @@ fn check_velodyne(src: &dyn MessageSource, exp: &Value, ctx: &str) {
         "{ctx}: dense cloud"
     );
     let n = d.scan.points.len();
-    let firsts = exp["first5"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .enumerate()
-        .map(|(k, e)| (k, e));
+    let firsts = exp["first5"].as_array().unwrap().iter().enumerate();
     let lasts = exp["last5"]
         .as_array()
         .unwrap()
