@@ -5,6 +5,7 @@
 use crate::deskew::DeskewParams;
 use crate::error::{Error, Result};
 use crate::features::FeatureParams;
+use crate::graph::{GraphParams, LoopParams};
 use crate::imu::ImuInitParams;
 use crate::keyframe::KeyframeParams;
 use crate::merge::MergeParams;
@@ -27,6 +28,8 @@ pub struct Config {
     pub local_map: LocalMapParams,
     pub keyframes: KeyframeParams,
     pub map: MapParams,
+    pub loops: LoopParams,
+    pub graph: GraphParams,
 }
 
 impl Config {
@@ -62,6 +65,12 @@ impl Config {
                 self.keyframes.min_rotation_rad,
             ),
             ("keyframes.max_interval_s", self.keyframes.max_interval_s),
+            ("loops.voxel_m", self.loops.voxel_m),
+            ("loops.overlap_distance_m", self.loops.overlap_distance_m),
+            ("graph.odometry_sigma_rot_rad", self.graph.odometry_sigma_rot_rad),
+            ("graph.odometry_sigma_trans_m", self.graph.odometry_sigma_trans_m),
+            ("graph.loop_sigma_rot_rad", self.graph.loop_sigma_rot_rad),
+            ("graph.loop_sigma_trans_m", self.graph.loop_sigma_trans_m),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {

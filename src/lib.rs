@@ -24,6 +24,7 @@ pub mod error;
 pub mod eval;
 pub mod features;
 pub mod geom;
+pub mod graph;
 pub mod imu;
 pub mod io;
 pub mod keyframe;

@@ -33,6 +33,9 @@ pub struct RunArgs {
     /// Stop after this many sweeps.
     #[arg(long)]
     pub max_sweeps: Option<usize>,
+    /// No loop closure (odometry and mapping only, as in the paper's Table II).
+    #[arg(long)]
+    pub no_loops: bool,
     /// Leave wall-clock timings out of run.json, so that it is byte-identical between runs.
     #[arg(long)]
     pub no_timings: bool,
@@ -68,6 +71,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         lidars: args.lidars.clone(),
         no_imu: args.no_imu,
         max_sweeps: args.max_sweeps,
+        no_loops: args.no_loops,
     };
     let bar = progress_bar();
     let output = pipeline::run(&stream, &config, &options, &mut reporter, &mut |f| {

@@ -72,6 +72,7 @@ fn run_json(
             "lidars": ctx.options.lidars,
             "no_imu": ctx.options.no_imu,
             "max_sweeps": ctx.options.max_sweeps,
+            "no_loops": ctx.options.no_loops,
         },
         "rig": output.rig.to_toml_string(),
         "config": ctx.config,
@@ -79,6 +80,7 @@ fn run_json(
         "map_points": map_points,
         "warnings": ctx.reporter.warnings(),
         "suppressed_warnings": suppressed,
+        "loops": output.loops,
         "frames": output.frames,
     }))
 }

@@ -15,6 +15,7 @@ use crate::deskew::deskew_points;
 use crate::error::{Error, Result};
 use crate::features::{FeatureSet, extract_features};
 use crate::geom::Pose;
+use crate::graph::{LoopClosure, LoopReport};
 use crate::imu::initialize;
 use crate::keyframe::KeyframeSelector;
 use crate::merge::{MergedFrame, merge_features, report_bad_frames};
@@ -36,6 +37,8 @@ pub struct RunOptions {
     pub no_imu: bool,
     /// Stop after this many sweeps.
     pub max_sweeps: Option<usize>,
+    /// No loop closure (the paper's Table II setting), whatever `[loops] enabled` says.
+    pub no_loops: bool,
 }
 
 /// Everything a run produces; `output` writes it.
@@ -49,6 +52,8 @@ pub struct RunOutput {
     pub frames: Vec<FrameReport>,
     pub timings: StageTimings,
     pub status: RunStatus,
+    /// Loop closure (`None` when switched off); `trajectory` and `map` are already corrected.
+    pub loops: Option<LoopReport>,
 }
 
 /// Runs the whole recording. `progress` receives the fraction of the bag's time span done.
@@ -62,6 +67,9 @@ pub fn run(
     let (rig, id_map) = select_lidars(stream.rig(), options)?;
     let motion = motion_model(stream, &rig, config, options, reporter)?;
     let mut pipeline = Pipeline::new(rig, config, motion);
+    if config.loops.enabled && !options.no_loops {
+        pipeline.loops = Some(LoopClosure::new(&config.loops, &config.graph));
+    }
     let mut sync = Synchronizer::new(&pipeline.rig, &config.sync);
     let span = stream_span(stream);
     let mut decode_reporter = Reporter::new();
@@ -125,6 +133,7 @@ struct Pipeline<'a> {
     trajectory: Vec<(Stamp, Pose)>,
     frames: Vec<FrameReport>,
     timings: StageTimings,
+    loops: Option<LoopClosure>,
 }
 
 impl<'a> Pipeline<'a> {
@@ -138,6 +147,7 @@ impl<'a> Pipeline<'a> {
             trajectory: Vec::new(),
             frames: Vec::new(),
             timings: StageTimings::default(),
+            loops: None,
             rig,
         }
     }
@@ -159,6 +169,10 @@ impl<'a> Pipeline<'a> {
         self.timings.odometry_s += clock.lap();
         let keyframe = self.update_maps(&sweep, &frame, &estimate);
         self.timings.mapping_s += clock.lap();
+        if keyframe {
+            self.close_loops(&sweep, &estimate.world_from_body, reporter);
+        }
+        self.timings.loops_s += clock.lap();
         self.record(&sweep, &features, &frame, &estimate, keyframe, reporter);
         Ok(())
     }
@@ -219,6 +233,24 @@ impl<'a> Pipeline<'a> {
         keyframe
     }
 
+    /// Offers the new keyframe to loop closure; a failed graph solve is reported, not fatal.
+    fn close_loops(&mut self, sweep: &Sweep, world_from_body: &Pose, reporter: &mut Reporter) {
+        let Some(lc) = self.loops.as_mut() else {
+            return;
+        };
+        let cloud = lc.keyframe_cloud(sweep, &self.rig);
+        match lc.add_keyframe(sweep.end, world_from_body, cloud) {
+            Ok(Some(rec)) if !rec.accepted => tracing::debug!(
+                "loop {} -> {} rejected: {}",
+                rec.query,
+                rec.candidate,
+                rec.reason.as_deref().unwrap_or("")
+            ),
+            Ok(_) => {}
+            Err(e) => reporter.warn("loop_closure", None, Some(sweep.end), e.to_string()),
+        }
+    }
+
     fn record(
         &mut self,
         sweep: &Sweep,
@@ -254,9 +286,15 @@ impl<'a> Pipeline<'a> {
         self.frames.push(report);
     }
 
-    fn finish(self, _reporter: &mut Reporter) -> RunOutput {
+    fn finish(mut self, _reporter: &mut Reporter) -> RunOutput {
         let status = RunStatus::from_frames(&self.frames);
+        let loops = self.loops.as_ref().map(|lc| {
+            self.trajectory = lc.rerender(&self.trajectory);
+            self.map.set_poses(&lc.poses());
+            lc.report()
+        });
         RunOutput {
+            loops,
             rig: self.rig,
             trajectory: self.trajectory,
             map: self.map,

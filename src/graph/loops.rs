@@ -1,0 +1,224 @@
+//! Loop candidates and their verification (LiLi-OM's scheme, anchors 3.B.5, with our GICP).
+//!
+//! Candidates: earlier keyframes within `search_radius_m` of the query keyframe (graph
+//! estimates) that are at least `min_time_gap_s` older and `min_travel_m` of trajectory away;
+//! the closest one is verified. Verification registers the query keyframe's cloud to a submap of
+//! the candidate's `submap_half_width` neighbours (expressed in the candidate's body frame),
+//! starting from the graph's relative pose, then checks convergence, overlap (fraction of query
+//! points with a submap point within `overlap_distance_m`), the RMSE of those distances and the
+//! size of the correction. Every verified candidate is recorded, accepted or with its reason.
+
+use super::LoopParams;
+use super::pose_graph::PoseGraph;
+use crate::geom::Pose;
+use crate::geom::pose::quat_xyzw;
+use crate::registration::kdtree::KdTree;
+use crate::registration::{gicp, point_to_plane, voxel};
+use nalgebra::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Registration used to verify a loop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LoopRegistration {
+    Gicp,
+    PointToPlane,
+}
+
+/// One verified candidate, as written to run.json.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LoopRecord {
+    /// Keyframe indices (order of creation) of the query (newer) and the candidate (older).
+    pub query: usize,
+    pub candidate: usize,
+    pub query_stamp_s: f64,
+    pub candidate_stamp_s: f64,
+    /// Distance between the two keyframes before verification (graph estimates), metres.
+    pub distance_m: f64,
+    pub accepted: bool,
+    /// Why it was rejected (`None` when accepted).
+    pub reason: Option<String>,
+    /// Fraction of query points within `overlap_distance_m` of the submap after alignment.
+    pub overlap: f64,
+    /// RMSE of those distances, metres.
+    pub rmse_m: f64,
+    /// GICP inlier fraction of the last stage.
+    pub fitness: f64,
+    pub iterations: usize,
+    /// How far the registration moved the query away from the graph's guess (m, rad).
+    pub correction_m: f64,
+    pub correction_rad: f64,
+    /// The measured `candidate_from_query` (translation, quaternion x y z w).
+    pub candidate_from_query_xyz: [f64; 3],
+    pub candidate_from_query_quat_xyzw: [f64; 4],
+}
+
+/// A candidate found by the radius search.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Candidate {
+    pub index: usize,
+    pub distance_m: f64,
+}
+
+/// The closest old-enough keyframe within the search radius of keyframe `query`.
+pub fn find_candidate(graph: &PoseGraph, query: usize, p: &LoopParams) -> Option<Candidate> {
+    let q = graph.nodes.get(query)?;
+    let qpos = q.estimate.translation.vector;
+    let mut best: Option<Candidate> = None;
+    for (k, n) in graph.nodes.iter().enumerate().take(query) {
+        let old = q.stamp.secs_since(n.stamp) >= p.min_time_gap_s
+            && q.travel_m - n.travel_m >= p.min_travel_m;
+        let d = (n.estimate.translation.vector - qpos).norm();
+        if old && d <= p.search_radius_m && best.is_none_or(|b| d < b.distance_m) {
+            best = Some(Candidate {
+                index: k,
+                distance_m: d,
+            });
+        }
+    }
+    best
+}
+
+/// The candidate's neighbours (not newer than `newest`) in the candidate's body frame,
+/// voxel-downsampled.
+fn submap(
+    graph: &PoseGraph,
+    clouds: &[Vec<Vector3<f64>>],
+    candidate: usize,
+    newest: usize,
+    p: &LoopParams,
+) -> Vec<Vector3<f64>> {
+    let lo = candidate.saturating_sub(p.submap_half_width);
+    let hi = (candidate + p.submap_half_width).min(newest);
+    let Some(c) = graph.nodes.get(candidate) else {
+        return Vec::new();
+    };
+    let c_inv = c.estimate.inverse();
+    let mut pts = Vec::new();
+    for j in lo..=hi {
+        let (Some(n), Some(cloud)) = (graph.nodes.get(j), clouds.get(j)) else {
+            continue;
+        };
+        let c_from_j = c_inv * n.estimate;
+        pts.extend(cloud.iter().map(|v| (c_from_j * Point3::from(*v)).coords));
+    }
+    voxel::downsample(&pts, p.voxel_m)
+}
+
+/// Overlap fraction and RMSE of the query points within `overlap_distance_m` of the target.
+fn overlap(target: &KdTree, source: &[Vector3<f64>], t: &Pose, max_d: f64) -> (f64, f64) {
+    let (mut n, mut ss) = (0usize, 0.0);
+    for s in source {
+        let w = (t * Point3::from(*s)).coords;
+        if let Some(nn) = target.nearest(&w).filter(|nn| nn.dist2 <= max_d * max_d) {
+            n += 1;
+            ss += nn.dist2;
+        }
+    }
+    if n == 0 || source.is_empty() {
+        return (0.0, 0.0);
+    }
+    (n as f64 / source.len() as f64, (ss / n as f64).sqrt())
+}
+
+fn empty_record(graph: &PoseGraph, query: usize, c: &Candidate) -> LoopRecord {
+    let stamp = |k: usize| graph.nodes.get(k).map_or(0.0, |n| n.stamp.as_secs_f64());
+    LoopRecord {
+        query,
+        candidate: c.index,
+        query_stamp_s: stamp(query),
+        candidate_stamp_s: stamp(c.index),
+        distance_m: c.distance_m,
+        accepted: false,
+        reason: None,
+        overlap: 0.0,
+        rmse_m: 0.0,
+        fitness: 0.0,
+        iterations: 0,
+        correction_m: 0.0,
+        correction_rad: 0.0,
+        candidate_from_query_xyz: [0.0; 3],
+        candidate_from_query_quat_xyzw: [0.0, 0.0, 0.0, 1.0],
+    }
+}
+
+/// The first failed check, if any.
+fn rejection(r: &LoopRecord, converged: bool, p: &LoopParams) -> Option<String> {
+    if !converged {
+        return Some("registration did not converge".into());
+    }
+    if r.overlap < p.min_overlap {
+        return Some(format!("overlap {:.2} < {:.2}", r.overlap, p.min_overlap));
+    }
+    if r.rmse_m > p.max_rmse_m {
+        return Some(format!("rmse {:.3} m > {:.3} m", r.rmse_m, p.max_rmse_m));
+    }
+    if r.correction_m > p.max_correction_m || r.correction_rad > p.max_correction_rad {
+        return Some(format!(
+            "correction {:.2} m / {:.3} rad exceeds {:.2} m / {:.3} rad",
+            r.correction_m, r.correction_rad, p.max_correction_m, p.max_correction_rad
+        ));
+    }
+    None
+}
+
+/// Verifies `candidate` for keyframe `query`; the record says whether it holds and why not.
+pub fn verify(
+    graph: &PoseGraph,
+    clouds: &[Vec<Vector3<f64>>],
+    query: usize,
+    c: &Candidate,
+    p: &LoopParams,
+) -> LoopRecord {
+    let mut rec = empty_record(graph, query, c);
+    let (Some(qn), Some(cn), Some(source)) = (
+        graph.nodes.get(query),
+        graph.nodes.get(c.index),
+        clouds.get(query),
+    ) else {
+        rec.reason = Some("missing keyframe".into());
+        return rec;
+    };
+    let guess = cn.estimate.inverse() * qn.estimate;
+    let newest = query.saturating_sub(1);
+    let target = submap(graph, clouds, c.index, newest, p);
+    let result = match p.method {
+        LoopRegistration::Gicp => gicp::align(&target, source, &guess, &p.registration),
+        LoopRegistration::PointToPlane => {
+            point_to_plane::align(&target, source, &guess, &p.registration)
+        }
+    };
+    let r = match result {
+        Ok(r) => r,
+        Err(e) => {
+            rec.reason = Some(format!("registration failed: {e}"));
+            return rec;
+        }
+    };
+    let m = r.target_from_source;
+    let source_ds = voxel::downsample(source, p.voxel_m);
+    let (ov, rmse) = match KdTree::new(&target) {
+        Ok(tree) => overlap(&tree, &source_ds, &m, p.overlap_distance_m),
+        Err(_) => (0.0, 0.0),
+    };
+    let corr = guess.inverse() * m;
+    rec.overlap = ov;
+    rec.rmse_m = rmse;
+    rec.fitness = r.fitness;
+    rec.iterations = r.iterations;
+    rec.correction_m = corr.translation.vector.norm();
+    rec.correction_rad = corr.rotation.angle();
+    rec.candidate_from_query_xyz = m.translation.vector.into();
+    rec.candidate_from_query_quat_xyzw = quat_xyzw(&m);
+    rec.reason = rejection(&rec, r.converged, p);
+    rec.accepted = rec.reason.is_none();
+    rec
+}
+
+/// The measured `candidate_from_query` of a record.
+pub fn measured(r: &LoopRecord) -> Pose {
+    crate::geom::pose::pose_from_xyz_quat_xyzw(
+        r.candidate_from_query_xyz,
+        r.candidate_from_query_quat_xyzw,
+    )
+}
