@@ -4,6 +4,7 @@
 
 use crate::deskew::DeskewParams;
 use crate::error::{Error, Result};
+use crate::eval::map_quality::MapQualityParams;
 use crate::features::FeatureParams;
 use crate::graph::{GraphParams, LoopParams};
 use crate::imu::ImuInitParams;
@@ -30,6 +31,7 @@ pub struct Config {
     pub map: MapParams,
     pub loops: LoopParams,
     pub graph: GraphParams,
+    pub map_quality: MapQualityParams,
 }
 
 impl Config {

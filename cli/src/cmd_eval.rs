@@ -35,12 +35,15 @@ pub enum UnitArg {
 
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
-    /// Ground truth file (with --bag: its topic).
-    #[arg(long)]
-    pub gt: String,
-    /// Estimated trajectories (with --bag: topics).
-    #[arg(required = true)]
+    /// Ground truth file (with --bag: its topic); required unless --map.
+    #[arg(long, required_unless_present = "map")]
+    pub gt: Option<String>,
+    /// Estimated trajectories (with --bag: topics); required unless --map.
+    #[arg(required_unless_present = "map")]
     pub est: Vec<String>,
+    /// Map quality of a PLY map instead (mean map entropy, mean plane variance, wall residual).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
     /// File layout: tum, kitti (3x4 matrices), euroc (GT as EuRoC CSV, estimates as TUM).
     #[arg(long, value_enum, default_value = "tum")]
     pub format: FormatArg,
@@ -184,9 +187,13 @@ fn json(results: &[EvalResult], params: &EvalParams) -> anyhow::Result<String> {
 
 /// Runs `mmslam eval`.
 pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
+    if let Some(map) = &args.map {
+        return map_quality(map, args.json);
+    }
     let params = args.params();
+    let gt_name = args.gt.as_deref().context("--gt is required")?;
     let gt = args
-        .load(&args.gt, true)
+        .load(gt_name, true)
         .context("reading the ground truth")?;
     let mut results = Vec::new();
     for est_name in &args.est {
@@ -217,4 +224,27 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     } else {
         ExitCode::from(EXIT_THRESHOLD)
     })
+}
+
+/// `mmslam eval --map MAP.ply`: MME / MPV / wall residual with the default `[map_quality]`.
+fn map_quality(path: &std::path::Path, as_json: bool) -> anyhow::Result<ExitCode> {
+    use mmslam::eval::map_quality::{MapQualityParams, map_quality, read_ply_positions};
+    let pts = read_ply_positions(path)?;
+    let q = map_quality(&pts, &MapQualityParams::default())?;
+    if as_json {
+        println!("{}", serde_json::to_string_pretty(&q)?);
+    } else {
+        println!(
+            "{}: {} points ({} evaluated)\n  mean map entropy      {:.4}\n  mean plane variance   \
+             {:.6} m^2\n  wall residual (rms)   {:.4} m over {} points",
+            path.display(),
+            q.points,
+            q.evaluated,
+            q.mean_map_entropy,
+            q.mean_plane_variance_m2,
+            q.wall_residual_m,
+            q.wall_points
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }

@@ -7,6 +7,7 @@
 pub mod align;
 pub mod assoc;
 pub mod bag;
+pub mod map_quality;
 pub mod metrics;
 pub mod plot;
 pub mod read;

@@ -210,9 +210,42 @@ pub fn verify(
     rec.correction_rad = corr.rotation.angle();
     rec.candidate_from_query_xyz = m.translation.vector.into();
     rec.candidate_from_query_quat_xyzw = quat_xyzw(&m);
-    rec.reason = rejection(&rec, r.converged, p);
+    rec.reason = rejection(&rec, r.converged, p)
+        .or_else(|| disagreement(clouds, c.index, source, &m, p));
     rec.accepted = rec.reason.is_none();
     rec
+}
+
+/// Cross-check against the candidate keyframe alone: a submap whose keyframes are mutually
+/// inconsistent (e.g. odometry that slid during a static start) is blurred and pulls the
+/// registration off; the single keyframe's own cloud is not. `None` when both agree.
+fn disagreement(
+    clouds: &[Vec<Vector3<f64>>],
+    candidate: usize,
+    source: &[Vector3<f64>],
+    submap_result: &Pose,
+    p: &LoopParams,
+) -> Option<String> {
+    let target = clouds.get(candidate)?;
+    let single = match p.method {
+        LoopRegistration::Gicp => gicp::align(target, source, submap_result, &p.registration),
+        LoopRegistration::PointToPlane => {
+            point_to_plane::align(target, source, submap_result, &p.registration)
+        }
+    };
+    let single = match single {
+        Ok(r) => r.target_from_source,
+        Err(e) => return Some(format!("single-keyframe cross-check failed: {e}")),
+    };
+    let d = submap_result.inverse() * single;
+    let (dt, dr) = (d.translation.vector.norm(), d.rotation.angle());
+    (dt > p.max_disagreement_m || dr > p.max_disagreement_rad).then(|| {
+        format!(
+            "submap and single-keyframe registrations disagree by {dt:.3} m / {dr:.4} rad \
+             (limits {:.3} m / {:.4} rad)",
+            p.max_disagreement_m, p.max_disagreement_rad
+        )
+    })
 }
 
 /// The measured `candidate_from_query` of a record.

@@ -57,6 +57,12 @@ pub struct LoopParams {
     /// Largest change registration may make to the graph's guess (m, rad).
     pub max_correction_m: f64,
     pub max_correction_rad: f64,
+    /// Largest disagreement between the submap registration and the registration to the
+    /// candidate keyframe alone (m, rad).
+    pub max_disagreement_m: f64,
+    pub max_disagreement_rad: f64,
+    /// After a rejected candidate, this many keyframes are not queried.
+    pub retry_keyframes: usize,
 }
 
 impl Default for LoopParams {
@@ -85,6 +91,9 @@ impl Default for LoopParams {
             max_rmse_m: 0.15,
             max_correction_m: 3.0,
             max_correction_rad: 0.35,
+            max_disagreement_m: 0.05,
+            max_disagreement_rad: 0.01,
+            retry_keyframes: 1,
         }
     }
 }
@@ -212,6 +221,7 @@ impl LoopClosure {
             self.close(&rec)?;
         } else {
             self.report.rejected += 1;
+            self.next_query = k + 1 + self.params.retry_keyframes;
         }
         self.report.loops.push(rec.clone());
         Ok(Some(rec))

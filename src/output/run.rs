@@ -36,6 +36,16 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
     super::las::write(&laz, &cloud)?;
     let report = dir.join("run.json");
     let mut doc = run_json(output, ctx, cloud.len())?;
+    let positions: Vec<nalgebra::Vector3<f64>> = cloud
+        .positions
+        .iter()
+        .map(|p| nalgebra::Vector3::new(p[0], p[1], p[2]))
+        .collect();
+    let quality = crate::eval::map_quality::map_quality(&positions, &ctx.config.map_quality)?;
+    doc["map_quality"] = serde_json::to_value(&quality).map_err(|e| Error::Output {
+        path: report.clone(),
+        message: e.to_string(),
+    })?;
     if ctx.with_timings {
         doc["timings"] = timings_json(output);
     }
