@@ -11,6 +11,9 @@ pub mod loops;
 pub mod optimize;
 pub mod pose_graph;
 
+#[cfg(test)]
+mod tests;
+
 use crate::calib::Rig;
 use crate::error::Result;
 use crate::geom::Pose;
@@ -87,7 +90,7 @@ impl Default for LoopParams {
                 ..GicpParams::default()
             },
             overlap_distance_m: 0.3,
-            min_overlap: 0.6,
+            min_overlap: 0.75,
             max_rmse_m: 0.15,
             max_correction_m: 3.0,
             max_correction_rad: 0.35,
@@ -108,7 +111,10 @@ pub struct GraphParams {
     /// Standard deviations of a loop edge before the robust kernel.
     pub loop_sigma_rot_rad: f64,
     pub loop_sigma_trans_m: f64,
-    /// Robust kernel of loop edges (on the whitened residual).
+    /// Robust kernel of loop edges (on the whitened residual), applied in a second solve that
+    /// starts from the plain least-squares optimum (see [`optimize`]). Huber (convex) by default:
+    /// a redescending Cauchy at scale ~1 mutes a correct loop whose residual at the least-squares
+    /// optimum is a few sigma (the drift spread over the chain), and the graph slides back.
     pub loop_loss: Option<Loss>,
     pub lm: LmParams,
 }
@@ -120,7 +126,7 @@ impl Default for GraphParams {
             odometry_sigma_trans_m: 1e-2,
             loop_sigma_rot_rad: 1e-3,
             loop_sigma_trans_m: 1e-2,
-            loop_loss: Some(Loss::Cauchy { scale: 1.0 }),
+            loop_loss: Some(Loss::Huber { delta: 5.0 }),
             lm: LmParams::default(),
         }
     }

@@ -1,6 +1,9 @@
 //! Pose-graph optimization with our solver (Levenberg-Marquardt, sparse faer LLT beyond
 //! `LmParams::dense_max_dim`): the first node is held fixed (the gauge), odometry edges are plain
-//! least squares, loop edges carry a robust kernel so one bad loop cannot bend the whole map.
+//! least squares, loop edges carry a robust kernel so one bad loop cannot bend the whole map. The
+//! kernel is applied in a second pass started from the plain least-squares solution: applied
+//! from the drifted start, a kernel scaled to the loop's noise would mute every loop whose
+//! correction is large, i.e. exactly the loops that matter.
 
 use super::GraphParams;
 use super::pose_graph::{Edge, PoseGraph};
@@ -38,8 +41,21 @@ pub fn optimize(graph: &mut PoseGraph, params: &GraphParams) -> Result<Option<So
     if graph.loop_edges.is_empty() || graph.len() < 2 {
         return Ok(None);
     }
-    let mut p = build(graph, params.loop_loss)?;
-    let report = p.solve(&params.lm)?;
+    // Plain least squares first: a consistent loop is then met with a small residual, so the
+    // robust pass below leaves it alone and only down-weights loops that disagree with the rest.
+    let mut p = build(graph, None)?;
+    let mut report = p.solve(&params.lm)?;
+    if params.loop_loss.is_some() {
+        let first = std::mem::replace(&mut p, Problem::new());
+        let mut robust = build(graph, params.loop_loss)?;
+        for (id, v) in first.values() {
+            robust.add_variable(*id, *v);
+        }
+        let initial_cost = report.initial_cost;
+        report = robust.solve(&params.lm)?;
+        report.initial_cost = initial_cost;
+        p = robust;
+    }
     let poses: Vec<_> = (0..graph.len())
         .map(|k| {
             p.value(VarId(k as u64))
