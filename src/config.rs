@@ -69,8 +69,14 @@ impl Config {
             ("keyframes.max_interval_s", self.keyframes.max_interval_s),
             ("loops.voxel_m", self.loops.voxel_m),
             ("loops.overlap_distance_m", self.loops.overlap_distance_m),
-            ("graph.odometry_sigma_rot_rad", self.graph.odometry_sigma_rot_rad),
-            ("graph.odometry_sigma_trans_m", self.graph.odometry_sigma_trans_m),
+            (
+                "graph.odometry_sigma_rot_rad",
+                self.graph.odometry_sigma_rot_rad,
+            ),
+            (
+                "graph.odometry_sigma_trans_m",
+                self.graph.odometry_sigma_trans_m,
+            ),
             ("graph.loop_sigma_rot_rad", self.graph.loop_sigma_rot_rad),
             ("graph.loop_sigma_trans_m", self.graph.loop_sigma_trans_m),
         ];

@@ -26,9 +26,11 @@ fn scenario_dir(name: &str) -> Option<PathBuf> {
         std::env::var("MMSLAM_SIM_LOOPS").ok().map(PathBuf::from),
         Some(common::repo_dir().join("data/sim-loops")),
     ];
-    let dir = roots.into_iter().flatten().map(|r| r.join(name)).find(|d| {
-        d.join(format!("{name}.bag")).exists() && d.join("gt.tum").exists()
-    });
+    let dir = roots
+        .into_iter()
+        .flatten()
+        .map(|r| r.join(name))
+        .find(|d| d.join(format!("{name}.bag")).exists() && d.join("gt.tum").exists());
     if dir.is_none() {
         eprintln!("skipping: no full-length simulator scenario `{name}` (see tests/loops_sim.rs)");
     }
@@ -66,7 +68,11 @@ fn ate_m(out: &RunOutput, gt_path: &std::path::Path, tag: &str) -> f64 {
 fn gt_at(gt: &[(f64, Pose)], t_s: f64) -> Pose {
     let i = gt.partition_point(|(t, _)| *t < t_s).min(gt.len() - 1);
     let j = i.saturating_sub(1);
-    if (gt[j].0 - t_s).abs() < (gt[i].0 - t_s).abs() { gt[j].1 } else { gt[i].1 }
+    if (gt[j].0 - t_s).abs() < (gt[i].0 - t_s).abs() {
+        gt[j].1
+    } else {
+        gt[i].1
+    }
 }
 
 fn load_gt(path: &std::path::Path) -> Vec<(f64, Pose)> {
@@ -76,7 +82,10 @@ fn load_gt(path: &std::path::Path) -> Vec<(f64, Pose)> {
         .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
         .map(|l| {
             let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
-            (v[0], pose_from_xyz_quat_xyzw([v[1], v[2], v[3]], [v[4], v[5], v[6], v[7]]))
+            (
+                v[0],
+                pose_from_xyz_quat_xyzw([v[1], v[2], v[3]], [v[4], v[5], v[6], v[7]]),
+            )
         })
         .collect()
 }
@@ -92,8 +101,14 @@ fn check_loops(out: &RunOutput, gt_path: &std::path::Path) -> usize {
             err.translation.vector.norm(),
             err.rotation.angle().to_degrees(),
         );
-        eprintln!("loop {} -> {}: {e_m:.3} m {e_deg:.3} deg", l.query, l.candidate);
-        assert!(e_m < 0.10 && e_deg < 1.0, "false loop accepted: {l:?} ({e_m} m, {e_deg} deg)");
+        eprintln!(
+            "loop {} -> {}: {e_m:.3} m {e_deg:.3} deg",
+            l.query, l.candidate
+        );
+        assert!(
+            e_m < 0.10 && e_deg < 1.0,
+            "false loop accepted: {l:?} ({e_m} m, {e_deg} deg)"
+        );
     }
     report.accepted
 }
@@ -112,7 +127,10 @@ fn acceptance(name: &str, check_ate: bool) {
     let without = run_scenario(&dir, name, true);
     let (a, b) = (ate_m(&with, &gt, "with"), ate_m(&without, &gt, "without"));
     eprintln!("{name}: ATE {a:.4} m with loops, {b:.4} m without ({accepted} loops)");
-    assert!(a <= 0.5 * b || a <= 0.02, "{name}: ATE {a} m with loops vs {b} m without");
+    assert!(
+        a <= 0.5 * b || a <= 0.02,
+        "{name}: ATE {a} m with loops vs {b} m without"
+    );
 }
 
 #[test]

@@ -58,7 +58,11 @@ pub struct MapQuality {
 }
 
 /// One point's neighbourhood statistics: entropy, smallest eigenvalue, wall flag.
-fn point_stats(tree: &KdTree, p: &Vector3<f64>, prm: &MapQualityParams) -> Option<(f64, f64, bool)> {
+fn point_stats(
+    tree: &KdTree,
+    p: &Vector3<f64>,
+    prm: &MapQualityParams,
+) -> Option<(f64, f64, bool)> {
     let nb = tree.radius(p, prm.radius_m);
     if nb.len() < prm.min_neighbors.max(4) {
         return None;
@@ -72,7 +76,9 @@ fn point_stats(tree: &KdTree, p: &Vector3<f64>, prm: &MapQualityParams) -> Optio
     let cov = nb
         .iter()
         .filter_map(|n| pts.get(n.index))
-        .fold(Matrix3::zeros(), |a, q| a + (q - mean) * (q - mean).transpose())
+        .fold(Matrix3::zeros(), |a, q| {
+            a + (q - mean) * (q - mean).transpose()
+        })
         / nb.len() as f64;
     let det = cov.determinant();
     if !(det > 0.0 && det.is_finite()) {
@@ -99,7 +105,11 @@ pub fn map_quality(points: &[Vector3<f64>], prm: &MapQualityParams) -> Result<Ma
     let picked: Vec<&Vector3<f64>> = points.iter().step_by(stride.max(1)).collect();
     let stats: Vec<Option<(f64, f64, bool)>> = picked
         .par_chunks(1024)
-        .flat_map_iter(|c| c.iter().map(|p| point_stats(&tree, p, prm)).collect::<Vec<_>>())
+        .flat_map_iter(|c| {
+            c.iter()
+                .map(|p| point_stats(&tree, p, prm))
+                .collect::<Vec<_>>()
+        })
         .collect();
     let (mut sh, mut sl, mut sw) = (0.0, 0.0, 0.0);
     for (h, l, wall) in stats.into_iter().flatten() {
@@ -163,7 +173,10 @@ pub fn read_ply_positions(path: &Path) -> Result<Vec<Vector3<f64>>> {
     };
     let (fx, fy, fz) = (field("x")?, field("y")?, field("z")?);
     if body.len() < n * rec {
-        return Err(ply_error(path, format!("{n} vertices announced, file is truncated")));
+        return Err(ply_error(
+            path,
+            format!("{n} vertices announced, file is truncated"),
+        ));
     }
     let read = |r: &[u8], (o, s): (usize, usize)| -> f64 {
         match (s, r.get(o..o + s)) {
@@ -183,7 +196,10 @@ pub fn read_ply_positions(path: &Path) -> Result<Vec<Vector3<f64>>> {
 /// Vertex count and `(name, size)` of the vertex properties.
 fn parse_header(path: &Path, header: &str) -> Result<(usize, Vec<(String, usize)>)> {
     if !header.contains("format binary_little_endian") {
-        return Err(ply_error(path, "only binary_little_endian PLY is supported"));
+        return Err(ply_error(
+            path,
+            "only binary_little_endian PLY is supported",
+        ));
     }
     let (mut n, mut props, mut in_vertex) = (None, Vec::new(), false);
     for line in header.lines() {
@@ -202,12 +218,18 @@ fn parse_header(path: &Path, header: &str) -> Result<(usize, Vec<(String, usize)
                 props.push((name.to_string(), s));
             }
             ["property", "list", ..] if in_vertex => {
-                return Err(ply_error(path, "list properties in vertices are not supported"));
+                return Err(ply_error(
+                    path,
+                    "list properties in vertices are not supported",
+                ));
             }
             _ => {}
         }
     }
-    Ok((n.ok_or_else(|| ply_error(path, "no vertex element"))?, props))
+    Ok((
+        n.ok_or_else(|| ply_error(path, "no vertex element"))?,
+        props,
+    ))
 }
 
 #[cfg(test)]
@@ -218,7 +240,9 @@ mod tests {
     fn wall(sigma: f64) -> Vec<Vector3<f64>> {
         let mut s: u64 = 12345;
         let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let mut out = Vec::new();
@@ -250,11 +274,24 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("m.ply");
         let mut cloud = crate::output::MapCloud::default();
-        cloud.push([1.0, 2.0, 3.0], 5.0, crate::time::Stamp::from_secs_f64(1.0), 1);
-        cloud.push([-1.5, 0.25, 9.0], 7.0, crate::time::Stamp::from_secs_f64(2.0), 0);
+        cloud.push(
+            [1.0, 2.0, 3.0],
+            5.0,
+            crate::time::Stamp::from_secs_f64(1.0),
+            1,
+        );
+        cloud.push(
+            [-1.5, 0.25, 9.0],
+            7.0,
+            crate::time::Stamp::from_secs_f64(2.0),
+            0,
+        );
         crate::output::ply::write(&path, &cloud).unwrap();
         let pts = read_ply_positions(&path).unwrap();
-        assert_eq!(pts, vec![Vector3::new(1.0, 2.0, 3.0), Vector3::new(-1.5, 0.25, 9.0)]);
+        assert_eq!(
+            pts,
+            vec![Vector3::new(1.0, 2.0, 3.0), Vector3::new(-1.5, 0.25, 9.0)]
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -210,8 +210,8 @@ pub fn verify(
     rec.correction_rad = corr.rotation.angle();
     rec.candidate_from_query_xyz = m.translation.vector.into();
     rec.candidate_from_query_quat_xyzw = quat_xyzw(&m);
-    rec.reason = rejection(&rec, r.converged, p)
-        .or_else(|| disagreement(clouds, c.index, source, &m, p));
+    rec.reason =
+        rejection(&rec, r.converged, p).or_else(|| disagreement(clouds, c.index, source, &m, p));
     rec.accepted = rec.reason.is_none();
     rec
 }

@@ -289,7 +289,12 @@ impl LoopClosure {
                 .map(|n| n.estimate * n.odometry.inverse() * pose)
         };
         let (pa, pb) = (b.checked_sub(1).and_then(anchored), anchored(b));
-        match (pa, pb, b.checked_sub(1).and_then(|a| nodes.get(a)), nodes.get(b)) {
+        match (
+            pa,
+            pb,
+            b.checked_sub(1).and_then(|a| nodes.get(a)),
+            nodes.get(b),
+        ) {
             (Some(pa), Some(pb), Some(na), Some(nb)) => {
                 let span = nb.stamp.secs_since(na.stamp);
                 let s = if span > 0.0 {

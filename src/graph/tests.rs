@@ -49,7 +49,11 @@ fn room() -> Vec<Vector3<f64>> {
     }
     for i in 0..150 {
         for j in 0..100 {
-            p.push(Vector3::new(i as f64 * 0.2 - 15.0, j as f64 * 0.2 - 8.0, 0.0));
+            p.push(Vector3::new(
+                i as f64 * 0.2 - 15.0,
+                j as f64 * 0.2 - 8.0,
+                0.0,
+            ));
         }
     }
     for (cx, cy) in [(3.0, 2.0), (-5.0, 6.0), (8.0, -3.0), (-9.0, -4.0)] {
@@ -92,9 +96,9 @@ fn loop_edge_pulls_drifted_chain_back() {
             });
         }
     }
-    let end_err = |g: &PoseGraph| (g.nodes[40].estimate.translation.vector
-        - truth[40].translation.vector)
-        .norm();
+    let end_err = |g: &PoseGraph| {
+        (g.nodes[40].estimate.translation.vector - truth[40].translation.vector).norm()
+    };
     let before = end_err(&g);
     g.loop_edges.push(pose_graph::Edge {
         from: 0,
@@ -137,7 +141,11 @@ fn candidates_respect_radius_and_gaps() {
 #[test]
 fn verification_accepts_true_loop_and_rejects_wrong_place() {
     let world = room();
-    let truth = [pose(0.0, 0.0, 0.0), pose(0.5, 0.3, 0.02), pose(0.2, 0.1, 0.05)];
+    let truth = [
+        pose(0.0, 0.0, 0.0),
+        pose(0.5, 0.3, 0.02),
+        pose(0.2, 0.1, 0.05),
+    ];
     // The graph believes the query is 0.3 m and 1.5 degrees off.
     let believed = [truth[0], truth[1], truth[2] * pose(0.25, -0.15, 0.025)];
     let mut g = PoseGraph::default();
