@@ -7,6 +7,8 @@
 //! looked up in `$MMSLAM_SIM_LOOPS/<scenario>/` or `data/sim-loops/<scenario>/`; skipped with a
 //! notice when absent. Each scenario runs the pipeline twice (about 2-4 min in release).
 
+#![allow(clippy::unwrap_used)] // tests may unwrap (style.md)
+
 mod common;
 
 use mmslam::bag::{RoleOverrides, SensorStream};
