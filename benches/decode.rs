@@ -2,6 +2,7 @@
 //! VLP-16-like bag (100 clouds x 28 800 points, XYZIRT, point_step 22), in MB/s of message
 //! payload and points/s. Also the bare PointCloud2 / CustomMsg decoders on one message.
 //! Run: `cargo bench --bench decode` (numbers in docs/benchmarks.md, "Decode throughput").
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 use divan::Bencher;
 use divan::counter::{BytesCount, ItemsCount};
@@ -33,7 +34,7 @@ impl Ser {
         Ser { buf, cdr }
     }
     fn align(&mut self, n: usize) {
-        while self.cdr && (self.buf.len() - 4) % n != 0 {
+        while self.cdr && !(self.buf.len() - 4).is_multiple_of(n) {
             self.buf.push(0);
         }
     }
@@ -316,7 +317,11 @@ fn write_ros1(path: &Path) {
 fn data_dir() -> &'static PathBuf {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let d = std::env::temp_dir().join(format!("mmslam-bench-{}", std::process::id()));
+        // Generated once and kept (delete the folder after changing the generator).
+        let d = std::env::temp_dir().join("mmslam-bench-decode-v1");
+        if d.join("done").is_file() {
+            return d;
+        }
         std::fs::create_dir_all(&d).unwrap();
         write_mcap(&d.join("none.mcap"), None);
         write_mcap(&d.join("zstd.mcap"), Some(mcap::Compression::Zstd));
@@ -324,6 +329,7 @@ fn data_dir() -> &'static PathBuf {
         std::fs::create_dir_all(d.join("db3")).unwrap();
         write_db3(&d.join("db3"));
         write_ros1(&d.join("plain.bag"));
+        std::fs::write(d.join("done"), b"").unwrap();
         d
     })
 }
@@ -338,7 +344,12 @@ const CONTAINERS: &[&str] = &[
 
 #[divan::bench(args = CONTAINERS, sample_count = 10)]
 fn container(b: Bencher, file: &str) {
+    // MMSLAM_BENCH_ONLY=<file> skips the other containers, so `perf stat` can attribute CPU time
+    // (useful on a shared machine where wall-clock samples include waiting for a core).
     let path = data_dir().join(file);
+    if std::env::var("MMSLAM_BENCH_ONLY").is_ok_and(|only| only != file) {
+        return b.bench(|| ());
+    }
     let payload = (cloud(true, 0, 0).len() * CLOUDS) as u64;
     b.counter(BytesCount::new(payload))
         .counter(ItemsCount::new((POINTS * CLOUDS) as u64))

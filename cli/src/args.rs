@@ -23,19 +23,16 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// List a bag's topics (types, encodings, counts, rates, time span) and detected roles.
-    Topics {
-        /// MCAP file, ROS 1 .bag, ROS 2 bag folder or .db3 file.
-        bag: std::path::PathBuf,
-        /// Print JSON instead of a table.
-        #[arg(long)]
-        json: bool,
-    },
+    Topics(crate::cmd_topics::TopicsArgs),
     /// Evaluate estimated trajectories against a ground truth (APE, RPE, end-to-end; agrees
     /// with evo). Exit codes: 0 ok, 1 error, 3 a --max-* bound was crossed.
     Eval(crate::cmd_eval::EvalArgs),
     /// Estimate the trajectory and build the map: writes trajectory.tum, map.ply, map.laz and
     /// run.json into --out.
     Run(crate::cmd_run::RunArgs),
+    /// Calibrate LiDAR extrinsics and clock offsets from a recording (still, then moving) and
+    /// write a rig file. A calibration that fails its checks is refused (exit 1, no file).
+    Calibrate(crate::cmd_calibrate::CalibrateArgs),
     /// Print the default configuration.
     Config {
         #[command(subcommand)]
@@ -51,13 +48,17 @@ pub enum ConfigAction {
 
 pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
-        Command::Topics { bag, json } => {
-            crate::cmd_topics::run(&bag, json)?;
+        Command::Topics(args) => {
+            crate::cmd_topics::run(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Eval(args) => crate::cmd_eval::run(&args),
         Command::Run(args) => {
             crate::cmd_run::run(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Calibrate(args) => {
+            crate::cmd_calibrate::run(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Config {

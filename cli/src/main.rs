@@ -1,6 +1,7 @@
 //! `mmslam`: the command-line tool. Parsing and dispatch only; the work is in the library.
 
 mod args;
+mod cmd_calibrate;
 mod cmd_eval;
 mod cmd_run;
 mod cmd_topics;
