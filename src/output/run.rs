@@ -36,6 +36,16 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
     super::las::write(&laz, &cloud)?;
     let report = dir.join("run.json");
     let mut doc = run_json(output, ctx, cloud.len())?;
+    let positions: Vec<nalgebra::Vector3<f64>> = cloud
+        .positions
+        .iter()
+        .map(|p| nalgebra::Vector3::new(p[0], p[1], p[2]))
+        .collect();
+    let quality = crate::eval::map_quality::map_quality(&positions, &ctx.config.map_quality)?;
+    doc["map_quality"] = serde_json::to_value(&quality).map_err(|e| Error::Output {
+        path: report.clone(),
+        message: e.to_string(),
+    })?;
     if ctx.with_timings {
         doc["timings"] = timings_json(output);
     }
@@ -72,6 +82,7 @@ fn run_json(
             "lidars": ctx.options.lidars,
             "no_imu": ctx.options.no_imu,
             "max_sweeps": ctx.options.max_sweeps,
+            "no_loops": ctx.options.no_loops,
         },
         "rig": output.rig.to_toml_string(),
         "config": ctx.config,
@@ -79,6 +90,7 @@ fn run_json(
         "map_points": map_points,
         "warnings": ctx.reporter.warnings(),
         "suppressed_warnings": suppressed,
+        "loops": output.loops,
         "frames": output.frames,
     }))
 }
