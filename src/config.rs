@@ -8,7 +8,7 @@ use crate::features::FeatureParams;
 use crate::imu::ImuInitParams;
 use crate::keyframe::KeyframeParams;
 use crate::merge::MergeParams;
-use crate::odometry::{LocalMapParams, ScanToMapParams};
+use crate::odometry::{LocalMapParams, OdometryParams, ScanToMapParams, WindowParams};
 use crate::pipeline::mapping::MapParams;
 use crate::sync::SyncParams;
 use serde::{Deserialize, Serialize};
@@ -23,7 +23,9 @@ pub struct Config {
     pub deskew: DeskewParams,
     pub features: FeatureParams,
     pub merge: MergeParams,
+    pub odometry: OdometryParams,
     pub scan_to_map: ScanToMapParams,
+    pub window: WindowParams,
     pub local_map: LocalMapParams,
     pub keyframes: KeyframeParams,
     pub map: MapParams,

@@ -15,10 +15,12 @@ use crate::deskew::deskew_points;
 use crate::error::{Error, Result};
 use crate::features::{FeatureSet, extract_features};
 use crate::geom::Pose;
-use crate::imu::initialize;
+use crate::imu::{ImuMeasurement, initialize};
 use crate::keyframe::KeyframeSelector;
 use crate::merge::{MergedFrame, merge_features, report_bad_frames};
-use crate::odometry::{LocalMap, ScanToMapResult, scan_to_map};
+use crate::odometry::{
+    LocalMap, OdometryMode, ScanToMapResult, SlidingWindow, WindowReport, scan_to_map,
+};
 use crate::report::Reporter;
 use crate::sync::{Sweep, Synchronizer};
 use crate::time::Stamp;
@@ -120,6 +122,10 @@ struct Pipeline<'a> {
     rig: Rig,
     motion: MotionModel,
     local_map: LocalMap,
+    /// The sliding window (window mode with an IMU), and the IMU samples since its newest
+    /// keyframe.
+    window: Option<SlidingWindow>,
+    imu_since_keyframe: Vec<ImuMeasurement>,
     keyframes: KeyframeSelector,
     map: GlobalMap,
     trajectory: Vec<(Stamp, Pose)>,
@@ -129,10 +135,16 @@ struct Pipeline<'a> {
 
 impl<'a> Pipeline<'a> {
     fn new(rig: Rig, config: &'a Config, motion: MotionModel) -> Self {
+        let window = motion
+            .imu_model()
+            .filter(|_| config.odometry.mode == OdometryMode::Window)
+            .map(|(g, noise)| SlidingWindow::new(&config.window, &config.local_map, g, noise));
         Pipeline {
             config,
             motion,
             local_map: LocalMap::new(&config.local_map),
+            window,
+            imu_since_keyframe: Vec::new(),
             keyframes: KeyframeSelector::new(&config.keyframes),
             map: GlobalMap::new(&config.map),
             trajectory: Vec::new(),
@@ -153,13 +165,14 @@ impl<'a> Pipeline<'a> {
         let frame = merge_features(&features, &self.rig, sweep.end, &self.config.merge)?;
         report_bad_frames(&frame, &self.rig, reporter);
         self.timings.merge_s += clock.lap();
-        let estimate = self.register(&frame, &prediction);
-        self.motion
-            .correct(&sweep, &prediction, &estimate.world_from_body);
+        let mut estimate = self.register(&frame, &prediction);
+        self.buffer_imu(&prediction);
+        self.correct_motion(&sweep, &frame, &prediction, &mut estimate)?;
         self.timings.odometry_s += clock.lap();
-        let keyframe = self.update_maps(&sweep, &frame, &estimate);
+        let (keyframe, window) = self.update_maps(&sweep, &frame, &mut estimate)?;
         self.timings.mapping_s += clock.lap();
         self.record(&sweep, &features, &frame, &estimate, keyframe, reporter);
+        self.record_state(window);
         Ok(())
     }
 
@@ -201,22 +214,94 @@ impl<'a> Pipeline<'a> {
         )
     }
 
-    /// Keyframe decision; a keyframe feeds the local map and the global map.
-    fn update_maps(&mut self, sweep: &Sweep, frame: &MergedFrame, est: &ScanToMapResult) -> bool {
+    /// Keyframe decision; a keyframe is refined in the sliding window (window mode), then
+    /// feeds the local map and the global map.
+    fn update_maps(
+        &mut self,
+        sweep: &Sweep,
+        frame: &MergedFrame,
+        est: &mut ScanToMapResult,
+    ) -> Result<(bool, Option<WindowReport>)> {
         let lost = !self.local_map.is_empty() && est.num_edge_matches + est.num_plane_matches == 0;
         if lost {
-            return false;
+            return Ok((false, None));
         }
         let keyframe = self
             .keyframes
             .offer(sweep.end, &est.world_from_body)
             .is_some();
+        let mut window = None;
         if keyframe {
+            window = self.refine_keyframe(sweep, frame, est)?;
             self.local_map.insert(&est.world_from_body, frame);
             self.map
                 .add_keyframe(sweep, &self.rig, &est.world_from_body);
         }
-        keyframe
+        Ok((keyframe, window))
+    }
+
+    /// The state at the sweep end: in window mode the IMU-propagated velocity from the newest
+    /// window keyframe with the refined pose (differencing two scan-to-map poses 0.1 s apart
+    /// amplifies their centimetre noise into dm/s); otherwise the motion model's own update.
+    fn correct_motion(
+        &mut self,
+        sweep: &Sweep,
+        frame: &MergedFrame,
+        prediction: &Prediction,
+        est: &mut ScanToMapResult,
+    ) -> Result<()> {
+        let refined = match &self.window {
+            Some(w) => w.refine_frame(
+                sweep.end,
+                frame,
+                &self.local_map,
+                &est.world_from_body,
+                &self.imu_since_keyframe,
+            )?,
+            None => None,
+        };
+        match refined {
+            Some(state) => {
+                est.world_from_body = state.world_from_body;
+                self.motion.set_state(sweep.end, state);
+            }
+            None => self.motion.correct(sweep, prediction, &est.world_from_body),
+        }
+        Ok(())
+    }
+
+    /// Keeps the IMU samples since the newest keyframe (sweeps' sample sets may overlap).
+    fn buffer_imu(&mut self, prediction: &Prediction) {
+        let last = self.imu_since_keyframe.last().map(|m| m.t);
+        let newer = prediction
+            .imu
+            .iter()
+            .filter(|m| last.is_none_or(|l| m.t > l));
+        self.imu_since_keyframe.extend(newer.copied());
+    }
+
+    /// The sliding-window update for a new keyframe (paper eq. 9): its state enters the
+    /// window, the window is solved, and the refined newest state becomes both this sweep's
+    /// pose and the start of the next IMU prediction.
+    fn refine_keyframe(
+        &mut self,
+        sweep: &Sweep,
+        frame: &MergedFrame,
+        est: &mut ScanToMapResult,
+    ) -> Result<Option<WindowReport>> {
+        let (Some(window), Some((t, initial))) = (self.window.as_mut(), self.motion.state()) else {
+            return Ok(None);
+        };
+        let mut clock = Stopwatch::start();
+        let report = window.push(t.max(sweep.end), frame, initial, &self.imu_since_keyframe)?;
+        if let Some((t, state)) = window.latest() {
+            self.motion.set_state(t, state);
+            est.world_from_body = state.world_from_body;
+            let keep_from = self.imu_since_keyframe.partition_point(|m| m.t < t);
+            self.imu_since_keyframe.drain(..keep_from.saturating_sub(1));
+        }
+        self.timings.window_s += clock.lap();
+        Ok(Some(report))
     }
 
     fn record(
@@ -252,6 +337,17 @@ impl<'a> Pipeline<'a> {
         }
         self.trajectory.push((sweep.end, est.world_from_body));
         self.frames.push(report);
+    }
+
+    /// Velocity and bias estimates (and the window update) into the newest frame report.
+    fn record_state(&mut self, window: Option<WindowReport>) {
+        let state = self.motion.state();
+        if let Some(f) = self.frames.last_mut() {
+            f.velocity = state.map(|(_, s)| s.v_world.into());
+            f.bias_gyro = state.map(|(_, s)| s.bias.gyro.into());
+            f.bias_accel = state.map(|(_, s)| s.bias.accel.into());
+            f.window = window;
+        }
     }
 
     fn finish(self, _reporter: &mut Reporter) -> RunOutput {

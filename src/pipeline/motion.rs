@@ -100,6 +100,30 @@ impl MotionModel {
         }
     }
 
+    /// Replaces the state at `t` (after the sliding window refined pose, velocity and bias);
+    /// the next prediction starts from it. No effect without an IMU.
+    pub fn set_state(&mut self, t: Stamp, state: ImuState) {
+        if let MotionModel::Inertial(m) = self {
+            m.state = Some((t, state));
+        }
+    }
+
+    /// The state at the end of the last corrected sweep (inertial model only).
+    pub fn state(&self) -> Option<(Stamp, ImuState)> {
+        match self {
+            MotionModel::Inertial(m) => m.state,
+            MotionModel::ConstantVelocity(_) => None,
+        }
+    }
+
+    /// Gravity (world) and the rig's IMU noise, for estimators that use the IMU directly.
+    pub fn imu_model(&self) -> Option<(Vector3<f64>, crate::calib::ImuNoise)> {
+        match self {
+            MotionModel::Inertial(m) => Some((m.gravity, m.calib.noise)),
+            MotionModel::ConstantVelocity(_) => None,
+        }
+    }
+
     /// Current bias estimate, when the model has one.
     pub fn bias(&self) -> Option<Bias> {
         match self {

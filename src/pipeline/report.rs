@@ -4,7 +4,7 @@
 
 use crate::features::FeatureSet;
 use crate::merge::MergedFrame;
-use crate::odometry::ScanToMapResult;
+use crate::odometry::{ScanToMapResult, WindowReport};
 use crate::sync::Sweep;
 use crate::time::Stamp;
 use serde::Serialize;
@@ -41,6 +41,13 @@ pub struct FrameReport {
     /// No correspondences at all: the pose is the prediction.
     pub lost: bool,
     pub keyframe: bool,
+    /// Estimated world-frame velocity at the sweep end (m/s), with an IMU.
+    pub velocity: Option<[f64; 3]>,
+    /// Estimated gyro (rad/s) and accel (m/s^2) biases, with an IMU.
+    pub bias_gyro: Option<[f64; 3]>,
+    pub bias_accel: Option<[f64; 3]>,
+    /// The sliding-window update this keyframe triggered (window mode only).
+    pub window: Option<WindowReport>,
 }
 
 impl FrameReport {
@@ -89,6 +96,10 @@ impl FrameReport {
             min_eigenvalue: est.min_eigenvalue,
             lost: !first && matches == 0,
             keyframe,
+            velocity: None,
+            bias_gyro: None,
+            bias_accel: None,
+            window: None,
         }
     }
 }
@@ -142,6 +153,8 @@ pub struct StageTimings {
     pub features_s: f64,
     pub merge_s: f64,
     pub odometry_s: f64,
+    /// Sliding-window solves and marginalization (part of the odometry).
+    pub window_s: f64,
     pub mapping_s: f64,
     pub loops_s: f64,
     pub output_s: f64,

@@ -1,0 +1,231 @@
+//! All LiDAR residuals of one window keyframe as one solver factor: the merged frame's edge and
+//! plane points (body frame) against lines and planes of the local map (paper eq. 11-12),
+//! correspondences found once per window solve at the keyframe's current estimate.
+//!
+//! Why one factor per keyframe instead of one per point: the solver's assembly then adds one
+//! `6 x 6` block per keyframe (`J^T J` over the stacked rows) instead of thousands of `1 x 6`
+//! factors, each with its own heap-allocated Jacobian; the window solve stays cheap (issue 9).
+//! The robust kernel is applied per point inside the factor (IRLS: rows scaled by
+//! `sqrt(rho'(s_i))`), and [`Factor::residual`] returns rows whose squared norms are `rho(s_i)`,
+//! so the solver's cost `1/2 |r|^2` is exactly `1/2 sum_i rho(s_i)`.
+//!
+//! Residuals, with `p_w = R p_b + t` and the perturbation `R Exp(dθ)`, `t + R dt`
+//! (`d p_w / d [dθ, dt] = [-R hat(p_b), R]`):
+//! - plane (eq. 12, centroid/normal form): `r = (n . (p_w - c)) / sigma`, one row;
+//! - line (eq. 11): `r = (I - d d^T)(p_w - a) / sigma`, three rows (rank 2): the distance
+//!   vector to the line, which has a smooth Jacobian at zero distance (the scalar distance
+//!   does not).
+
+use super::local_map::LocalMap;
+use crate::features::FeaturePoint;
+use crate::geom::Pose;
+use crate::geom::lie::hat;
+use crate::solver::factor::{Factor, Linearization, Loss};
+use crate::solver::variable::{Value, VarId, VarKind};
+use crate::spatial::Neighbour;
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use rayon::prelude::*;
+
+/// One matched feature point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Correspondence {
+    /// Body point against the world plane through `centroid` with unit `normal`.
+    Plane {
+        point_body: Vector3<f64>,
+        centroid: Vector3<f64>,
+        normal: Vector3<f64>,
+    },
+    /// Body point against the world line through `point` along unit `direction`.
+    Line {
+        point_body: Vector3<f64>,
+        point: Vector3<f64>,
+        direction: Vector3<f64>,
+    },
+}
+
+impl Correspondence {
+    fn rows(&self) -> usize {
+        match self {
+            Correspondence::Plane { .. } => 1,
+            Correspondence::Line { .. } => 3,
+        }
+    }
+
+    fn point_body(&self) -> &Vector3<f64> {
+        match self {
+            Correspondence::Plane { point_body, .. } | Correspondence::Line { point_body, .. } => {
+                point_body
+            }
+        }
+    }
+
+    /// `(P, P (p_w - a))`: the projection onto the residual space and the unwhitened residual.
+    fn project(&self, p_w: &Vector3<f64>) -> (DMatrix<f64>, DVector<f64>) {
+        match self {
+            Correspondence::Plane {
+                centroid, normal, ..
+            } => (
+                DMatrix::from_row_slice(1, 3, normal.as_slice()),
+                DVector::from_element(1, normal.dot(&(p_w - centroid))),
+            ),
+            Correspondence::Line {
+                point, direction, ..
+            } => {
+                let p = Matrix3::identity() - direction * direction.transpose();
+                let r = p * (p_w - point);
+                (
+                    DMatrix::from_column_slice(3, 3, p.as_slice()),
+                    DVector::from_column_slice(r.as_slice()),
+                )
+            }
+        }
+    }
+}
+
+/// Finds the correspondences of a frame's features at `world_from_body` (fixed chunks in
+/// parallel, collected in order: deterministic for any thread count).
+pub fn find_correspondences(
+    edges: &[FeaturePoint],
+    planes: &[FeaturePoint],
+    map: &LocalMap,
+    world_from_body: &Pose,
+    max_dist_m: f64,
+) -> Vec<Correspondence> {
+    const CHUNK: usize = 256;
+    let edge_parts: Vec<Vec<Correspondence>> = edges
+        .par_chunks(CHUNK)
+        .map(|c| {
+            let mut scratch: Vec<Neighbour> = Vec::new();
+            c.iter()
+                .filter_map(|f| {
+                    let q = world_from_body.transform_point(&f.xyz.into()).coords;
+                    let m = map.edge_match(&q, max_dist_m, &mut scratch)?;
+                    Some(Correspondence::Line {
+                        point_body: f.xyz,
+                        point: m.point,
+                        direction: m.direction,
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    let plane_parts: Vec<Vec<Correspondence>> = planes
+        .par_chunks(CHUNK)
+        .map(|c| {
+            let mut scratch: Vec<Neighbour> = Vec::new();
+            c.iter()
+                .filter_map(|f| {
+                    let q = world_from_body.transform_point(&f.xyz.into()).coords;
+                    let m = map.plane_match(&q, max_dist_m, &mut scratch)?;
+                    Some(Correspondence::Plane {
+                        point_body: f.xyz,
+                        centroid: m.centroid,
+                        normal: m.normal,
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    edge_parts
+        .into_iter()
+        .chain(plane_parts)
+        .flatten()
+        .collect()
+}
+
+/// All LiDAR residuals of one keyframe pose (see module docs).
+#[derive(Clone, Debug)]
+pub struct KeyframeLidarFactor {
+    keys: [VarId; 1],
+    matches: Vec<Correspondence>,
+    /// `1 / sigma` of a point residual (m^-1).
+    inv_sigma: f64,
+    loss: Loss,
+    rows: usize,
+}
+
+impl KeyframeLidarFactor {
+    /// `None` without correspondences or with a non-positive `sigma_m`.
+    pub fn new(
+        pose: VarId,
+        matches: Vec<Correspondence>,
+        sigma_m: f64,
+        loss: Loss,
+    ) -> Option<KeyframeLidarFactor> {
+        let ok = !matches.is_empty() && sigma_m.is_finite() && sigma_m > 0.0;
+        let rows = matches.iter().map(Correspondence::rows).sum();
+        ok.then_some(KeyframeLidarFactor {
+            keys: [pose],
+            matches,
+            inv_sigma: 1.0 / sigma_m,
+            loss,
+            rows,
+        })
+    }
+
+    pub fn num_matches(&self) -> usize {
+        self.matches.len()
+    }
+
+    /// Whitened per-point residuals and Jacobians at `pose`, with `f(s)` scaling each point's
+    /// rows (`s` its squared whitened residual).
+    fn stacked(&self, pose: &Pose, jac: bool, f: impl Fn(f64) -> f64) -> Linearization {
+        let rot = pose.rotation.to_rotation_matrix().into_inner();
+        let mut r = DVector::zeros(self.rows);
+        let mut j = DMatrix::zeros(if jac { self.rows } else { 0 }, 6);
+        let mut row = 0;
+        for m in &self.matches {
+            let pb = m.point_body();
+            let p_w = rot * pb + pose.translation.vector;
+            let (proj, res) = m.project(&p_w);
+            let res = res * self.inv_sigma;
+            let k = f(res.norm_squared());
+            r.rows_mut(row, res.len()).copy_from(&(&res * k));
+            if jac {
+                let d_rot = -(rot * hat(pb));
+                let scale = self.inv_sigma * k;
+                let jr = &proj * DMatrix::from_column_slice(3, 3, d_rot.as_slice()) * scale;
+                let jt = &proj * DMatrix::from_column_slice(3, 3, rot.as_slice()) * scale;
+                j.view_mut((row, 0), (res.len(), 3)).copy_from(&jr);
+                j.view_mut((row, 3), (res.len(), 3)).copy_from(&jt);
+            }
+            row += res.len();
+        }
+        Linearization {
+            residual: r,
+            jacobians: vec![j],
+        }
+    }
+}
+
+impl Factor for KeyframeLidarFactor {
+    fn keys(&self) -> &[VarId] {
+        &self.keys
+    }
+    fn kinds(&self) -> Vec<VarKind> {
+        vec![VarKind::Pose]
+    }
+    fn dim(&self) -> usize {
+        self.rows
+    }
+    /// IRLS rows: residual and Jacobian scaled by `sqrt(rho'(s))`.
+    fn linearize(&self, values: &[&Value]) -> Option<Linearization> {
+        let pose = values.first()?.as_pose()?;
+        Some(self.stacked(pose, true, |s| self.loss.evaluate(s).1.max(0.0).sqrt()))
+    }
+    /// Rows with squared norm `rho(s)` (the exact robust cost).
+    fn residual(&self, values: &[&Value]) -> Option<DVector<f64>> {
+        let pose = values.first()?.as_pose()?;
+        let scale = |s: f64| {
+            if s > 1e-300 {
+                (self.loss.evaluate(s).0 / s).max(0.0).sqrt()
+            } else {
+                1.0
+            }
+        };
+        Some(self.stacked(pose, false, scale).residual)
+    }
+    fn name(&self) -> &'static str {
+        "keyframe_lidar"
+    }
+}

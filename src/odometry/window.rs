@@ -1,0 +1,530 @@
+//! Tightly-coupled LiDAR-inertial sliding window (the paper's eq. 9-12; LiLi-OM's back end,
+//! `docs/anchors.md` 3.A.11): the last `size` keyframes with states `[R, p, v, b_g, b_a]`,
+//! jointly optimized with
+//! - IMU preintegration factors between consecutive keyframes ([`ImuFactor`], preintegrated at
+//!   the older keyframe's bias and re-integrated when that bias estimate moves beyond
+//!   [`PreintParams`]),
+//! - bias random-walk factors ([`BiasRandomWalkFactor`]),
+//! - one [`KeyframeLidarFactor`] per keyframe (its merged edges and planes against the map,
+//!   correspondences re-found `rematch_rounds` times per solve at the current estimates),
+//! - the prior left by marginalizing the oldest keyframe (Schur complement, first-estimate
+//!   Jacobians: [`MarginalPriorFactor`] keeps its linearization point), or, while the first
+//!   keyframe is still in the window, priors on its pose (gauge), velocity (the start is still)
+//!   and bias (the initializer's estimate).
+//!
+//! Which map the window matches against: a map of the keyframes that have *left* the window
+//! (inserted at their final, marginalized estimate), plus the very first keyframe (fixed by its
+//! prior). A window keyframe is never matched against its own points: in a map that contains
+//! them, each keyframe's residuals would pull it back to the pose at which it was inserted
+//! (zero residual there), and the window could not correct it. The price is a lag of `size`
+//! keyframes (about 1.5 m at the default keyframe distance), well inside the sensors' range.
+//!
+//! Degenerate LiDAR geometry (a corridor's axis): the LiDAR factor's information is rank
+//! deficient along that direction; the IMU factors and the prior carry it, so the solve stays
+//! well posed (no remapping needed here, unlike the single-pose solve).
+
+use super::lidar_factors::{KeyframeLidarFactor, find_correspondences};
+use super::local_map::{LocalMap, LocalMapParams};
+use crate::calib::ImuNoise;
+use crate::error::{Error, Result};
+use crate::features::FeaturePoint;
+use crate::imu::{ImuMeasurement, ImuState, PreintParams, Preintegration};
+use crate::merge::MergedFrame;
+use crate::solver::factors::{
+    BiasRandomWalkFactor, ImuFactor, MarginalPriorFactor, PriorFactor, imu::ImuKeys,
+};
+use crate::solver::{
+    Factor, LmParams, Loss, MarginalParams, Problem, SolveReport, Value, VarId, marginalize,
+};
+use crate::time::Stamp;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// `[odometry] mode`: which estimator turns sweeps into poses.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OdometryMode {
+    /// Sliding window over keyframes (needs an IMU; falls back to `scan_to_map` without one).
+    #[default]
+    Window,
+    /// Single-pose scan-to-map per sweep (issue 6), IMU used for prediction and deskew only.
+    ScanToMap,
+}
+
+/// `[odometry]`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OdometryParams {
+    pub mode: OdometryMode,
+}
+
+/// `[window]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WindowParams {
+    /// Keyframes in the window (tau).
+    pub size: usize,
+    /// Correspondence searches per window solve (each followed by an LM solve).
+    pub rematch_rounds: usize,
+    /// LM iterations per round.
+    pub lm_iterations: usize,
+    /// Correspondence search distance (m); the keyframe estimate is already scan-to-map refined.
+    pub max_corr_dist_m: f64,
+    /// Standard deviation of one point-to-plane / point-to-line residual (m).
+    pub lidar_sigma_m: f64,
+    /// Huber threshold on the whitened LiDAR residual (in sigmas).
+    pub lidar_huber_sigmas: f64,
+    /// Priors on the first keyframe (the world frame is the first body pose).
+    pub first_rotation_sigma_rad: f64,
+    pub first_position_sigma_m: f64,
+    /// The start is still (the initializer checks it).
+    pub first_velocity_sigma_m_s: f64,
+    /// Uncertainty of the initializer's gyro bias and of the (unknown) accel bias.
+    pub first_gyro_bias_sigma_rad_s: f64,
+    pub first_accel_bias_sigma_m_s2: f64,
+    pub preint: PreintParams,
+    pub marginal: MarginalParams,
+}
+
+impl Default for WindowParams {
+    fn default() -> Self {
+        WindowParams {
+            size: 5,
+            rematch_rounds: 2,
+            lm_iterations: 4,
+            max_corr_dist_m: 1.0,
+            lidar_sigma_m: 0.02,
+            lidar_huber_sigmas: 3.0,
+            first_rotation_sigma_rad: 1e-4,
+            first_position_sigma_m: 1e-4,
+            first_velocity_sigma_m_s: 0.02,
+            first_gyro_bias_sigma_rad_s: 2e-3,
+            first_accel_bias_sigma_m_s2: 0.1,
+            preint: PreintParams::default(),
+            marginal: MarginalParams::default(),
+        }
+    }
+}
+
+/// One keyframe in the window.
+#[derive(Clone, Debug)]
+struct Keyframe {
+    seq: u64,
+    t: Stamp,
+    edges: Vec<FeaturePoint>,
+    planes: Vec<FeaturePoint>,
+    state: ImuState,
+    /// Already part of the matching map (only the first keyframe).
+    in_map: bool,
+}
+
+/// What one window update did (for `run.json`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct WindowReport {
+    pub keyframes: usize,
+    pub rounds: usize,
+    pub lm_iterations: usize,
+    pub initial_cost: f64,
+    pub final_cost: f64,
+    /// LiDAR correspondences of the newest keyframe in the last round.
+    pub lidar_matches: usize,
+    /// Preintegrations re-integrated because the bias moved.
+    pub repropagated: usize,
+    pub marginalized: bool,
+}
+
+/// The sliding window (see module docs).
+pub struct SlidingWindow {
+    params: WindowParams,
+    gravity: Vector3<f64>,
+    noise: ImuNoise,
+    keyframes: VecDeque<Keyframe>,
+    /// `links[i]` preintegrates from `keyframes[i]` to `keyframes[i + 1]`.
+    links: VecDeque<Preintegration>,
+    prior: Option<MarginalPriorFactor>,
+    map: LocalMap,
+    next_seq: u64,
+}
+
+fn pose_id(seq: u64) -> VarId {
+    VarId(3 * seq)
+}
+fn vel_id(seq: u64) -> VarId {
+    VarId(3 * seq + 1)
+}
+fn bias_id(seq: u64) -> VarId {
+    VarId(3 * seq + 2)
+}
+
+impl SlidingWindow {
+    pub fn new(
+        params: &WindowParams,
+        map: &LocalMapParams,
+        gravity: Vector3<f64>,
+        noise: ImuNoise,
+    ) -> SlidingWindow {
+        SlidingWindow {
+            params: params.clone(),
+            gravity,
+            noise,
+            keyframes: VecDeque::new(),
+            links: VecDeque::new(),
+            prior: None,
+            map: LocalMap::new(map),
+            next_seq: 0,
+        }
+    }
+
+    /// The newest keyframe's time and state.
+    pub fn latest(&self) -> Option<(Stamp, ImuState)> {
+        self.keyframes.back().map(|k| (k.t, k.state))
+    }
+
+    /// States of the window keyframes, oldest first.
+    pub fn states(&self) -> Vec<(Stamp, ImuState)> {
+        self.keyframes.iter().map(|k| (k.t, k.state)).collect()
+    }
+
+    pub fn len(&self) -> usize {
+        self.keyframes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.keyframes.is_empty()
+    }
+
+    /// IMU propagation of the newest keyframe's state to `t` (the state of a non-keyframe sweep
+    /// before its pose is refined), with the keyframe's bias; `None` before the first keyframe
+    /// or without samples.
+    pub fn propagate(&self, t: Stamp, imu: &[ImuMeasurement]) -> Option<ImuState> {
+        let (t0, state) = self.latest()?;
+        if t <= t0 {
+            return Some(state);
+        }
+        let pre = Preintegration::from_measurements(imu, t0, t, state.bias, self.noise).ok()?;
+        Some(pre.predict(&state, &self.gravity))
+    }
+
+    /// A non-keyframe sweep: its pose and velocity solved against `map` (its LiDAR factor)
+    /// and the IMU factor from the newest keyframe, whose state (and bias) is held fixed.
+    /// Starts from `pose` (scan-to-map) and the IMU-propagated velocity; `None` before the
+    /// first keyframe or when the IMU interval is empty.
+    pub fn refine_frame(
+        &self,
+        t: Stamp,
+        frame: &MergedFrame,
+        map: &LocalMap,
+        pose: &crate::geom::Pose,
+        imu: &[ImuMeasurement],
+    ) -> Result<Option<ImuState>> {
+        let Some(kf) = self.keyframes.back() else {
+            return Ok(None);
+        };
+        let Some(mut state) = self.propagate(t, imu) else {
+            return Ok(None);
+        };
+        state.world_from_body = *pose;
+        if t <= kf.t || map.is_empty() {
+            return Ok(Some(state));
+        }
+        let pre = Preintegration::from_measurements(imu, kf.t, t, kf.state.bias, self.noise)?;
+        let (k, j) = (kf.seq, kf.seq + 1);
+        let lm = LmParams {
+            max_iterations: self.params.lm_iterations.max(1),
+            ..LmParams::default()
+        };
+        for _ in 0..self.params.rematch_rounds.max(1) {
+            let mut p = Problem::new();
+            p.add_variable(pose_id(k), Value::Pose(kf.state.world_from_body));
+            p.add_variable(vel_id(k), Value::Vec3(kf.state.v_world));
+            p.add_variable(bias_id(k), Value::Bias(kf.state.bias));
+            for id in [pose_id(k), vel_id(k), bias_id(k)] {
+                p.set_constant(id, true);
+            }
+            p.add_variable(pose_id(j), Value::Pose(state.world_from_body));
+            p.add_variable(vel_id(j), Value::Vec3(state.v_world));
+            self.add_imu_factor(&mut p, kf, j, &pre)?;
+            self.add_lidar_factor(
+                &mut p,
+                j,
+                &frame.edges,
+                &frame.planes,
+                map,
+                &state.world_from_body,
+            )?;
+            p.solve(&lm)?;
+            if let (Some(Value::Pose(x)), Some(Value::Vec3(v))) =
+                (p.value(pose_id(j)), p.value(vel_id(j)))
+            {
+                state.world_from_body = *x;
+                state.v_world = *v;
+            }
+        }
+        Ok(Some(state))
+    }
+
+    /// The map the window matches against (keyframes that left the window).
+    pub fn map(&self) -> &LocalMap {
+        &self.map
+    }
+
+    /// Adds a keyframe with its initial state (from IMU propagation refined by scan-to-map)
+    /// and the IMU measurements since the previous keyframe (sorted; may extend beyond both
+    /// ends), then solves the window and marginalizes the oldest keyframe if it is full.
+    pub fn push(
+        &mut self,
+        t: Stamp,
+        frame: &MergedFrame,
+        initial: ImuState,
+        imu: &[ImuMeasurement],
+    ) -> Result<WindowReport> {
+        if let Some(prev) = self.keyframes.back() {
+            if t <= prev.t {
+                return Err(Error::Input(format!(
+                    "window: keyframe at {t} is not after the previous one at {}",
+                    prev.t
+                )));
+            }
+            let pre =
+                Preintegration::from_measurements(imu, prev.t, t, prev.state.bias, self.noise)?;
+            self.links.push_back(pre);
+        }
+        let first = self.keyframes.is_empty();
+        if first {
+            self.map.insert(&initial.world_from_body, frame);
+        }
+        self.keyframes.push_back(Keyframe {
+            seq: self.next_seq,
+            t,
+            edges: frame.edges.clone(),
+            planes: frame.planes.clone(),
+            state: initial,
+            in_map: first,
+        });
+        self.next_seq += 1;
+        let (mut report, problem) = self.solve()?;
+        if self.keyframes.len() > self.params.size.max(2) {
+            self.marginalize_oldest(problem)?;
+            report.marginalized = true;
+        }
+        Ok(report)
+    }
+
+    /// Rematch + LM rounds at the current estimates; returns the last round's problem (at the
+    /// final values).
+    fn solve(&mut self) -> Result<(WindowReport, Option<Problem>)> {
+        let mut report = WindowReport {
+            keyframes: self.keyframes.len(),
+            rounds: 0,
+            lm_iterations: 0,
+            initial_cost: 0.0,
+            final_cost: 0.0,
+            lidar_matches: 0,
+            repropagated: 0,
+            marginalized: false,
+        };
+        if self.keyframes.len() < 2 {
+            return Ok((report, None));
+        }
+        let lm = LmParams {
+            max_iterations: self.params.lm_iterations.max(1),
+            ..LmParams::default()
+        };
+        let mut last = None;
+        for round in 0..self.params.rematch_rounds.max(1) {
+            report.repropagated += self.repropagate();
+            let (mut problem, matches) = self.build()?;
+            let s: SolveReport = problem.solve(&lm)?;
+            self.read_back(&problem);
+            last = Some(problem);
+            if round == 0 {
+                report.initial_cost = s.initial_cost;
+            }
+            report.final_cost = s.final_cost;
+            report.lm_iterations += s.iterations;
+            report.lidar_matches = matches;
+            report.rounds += 1;
+        }
+        Ok((report, last))
+    }
+
+    /// Re-integrates links whose start bias estimate moved too far; returns how many.
+    fn repropagate(&mut self) -> usize {
+        let mut n = 0;
+        for (pre, kf) in self.links.iter_mut().zip(&self.keyframes) {
+            if pre.needs_repropagation(&kf.state.bias, &self.params.preint) {
+                pre.repropagate(kf.state.bias);
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// The window problem at the current estimates; also returns the newest keyframe's
+    /// LiDAR match count.
+    fn build(&self) -> Result<(Problem, usize)> {
+        let mut p = Problem::new();
+        for kf in &self.keyframes {
+            p.add_variable(pose_id(kf.seq), Value::Pose(kf.state.world_from_body));
+            p.add_variable(vel_id(kf.seq), Value::Vec3(kf.state.v_world));
+            p.add_variable(bias_id(kf.seq), Value::Bias(kf.state.bias));
+        }
+        self.add_priors(&mut p)?;
+        self.add_imu(&mut p)?;
+        let matches = self.add_lidar(&mut p)?;
+        Ok((p, matches))
+    }
+
+    fn add_priors(&self, p: &mut Problem) -> Result<()> {
+        if let Some(prior) = &self.prior {
+            p.add_factor(Box::new(prior.clone()), None)?;
+            return Ok(());
+        }
+        let Some(kf) = self.keyframes.front() else {
+            return Ok(());
+        };
+        let w = &self.params;
+        let bad = || Error::Config("window: first-keyframe prior sigmas must be positive".into());
+        let pose = PriorFactor::pose(
+            pose_id(kf.seq),
+            kf.state.world_from_body,
+            w.first_rotation_sigma_rad,
+            w.first_position_sigma_m,
+        )
+        .ok_or_else(bad)?;
+        let vel = PriorFactor::vec3(vel_id(kf.seq), kf.state.v_world, w.first_velocity_sigma_m_s)
+            .ok_or_else(bad)?;
+        let bias = PriorFactor::bias(
+            bias_id(kf.seq),
+            kf.state.bias,
+            w.first_gyro_bias_sigma_rad_s,
+            w.first_accel_bias_sigma_m_s2,
+        )
+        .ok_or_else(bad)?;
+        let factors: [Box<dyn Factor>; 3] = [Box::new(pose), Box::new(vel), Box::new(bias)];
+        for f in factors {
+            p.add_factor(f, None)?;
+        }
+        Ok(())
+    }
+
+    fn add_imu(&self, p: &mut Problem) -> Result<()> {
+        let pairs = self.keyframes.iter().zip(self.keyframes.iter().skip(1));
+        for ((a, b), pre) in pairs.zip(&self.links) {
+            self.add_imu_factor(p, a, b.seq, pre)?;
+            let rw =
+                BiasRandomWalkFactor::new(bias_id(a.seq), bias_id(b.seq), &self.noise, pre.dt_s())
+                    .ok_or_else(|| {
+                        Error::Input("window: the rig's IMU random walks must be positive".into())
+                    })?;
+            p.add_factor(Box::new(rw), None)?;
+        }
+        Ok(())
+    }
+
+    /// The IMU factor from keyframe `a` to the state with sequence number `j`.
+    fn add_imu_factor(
+        &self,
+        p: &mut Problem,
+        a: &Keyframe,
+        j: u64,
+        pre: &Preintegration,
+    ) -> Result<()> {
+        let keys = ImuKeys {
+            pose_i: pose_id(a.seq),
+            vel_i: vel_id(a.seq),
+            bias_i: bias_id(a.seq),
+            pose_j: pose_id(j),
+            vel_j: vel_id(j),
+        };
+        let imu = ImuFactor::new(keys, pre.clone(), self.gravity).ok_or_else(|| {
+            Error::Input(format!(
+                "window: empty IMU interval from the keyframe at {} to {}",
+                a.t,
+                pre.end()
+            ))
+        })?;
+        p.add_factor(Box::new(imu), None)?;
+        Ok(())
+    }
+
+    /// The LiDAR factor of features at `pose` (variable `seq`) against `map`; returns the
+    /// number of correspondences.
+    fn add_lidar_factor(
+        &self,
+        p: &mut Problem,
+        seq: u64,
+        edges: &[FeaturePoint],
+        planes: &[FeaturePoint],
+        map: &LocalMap,
+        pose: &crate::geom::Pose,
+    ) -> Result<usize> {
+        let loss = Loss::Huber {
+            delta: self.params.lidar_huber_sigmas,
+        };
+        let m = find_correspondences(edges, planes, map, pose, self.params.max_corr_dist_m);
+        let n = m.len();
+        if let Some(f) = KeyframeLidarFactor::new(pose_id(seq), m, self.params.lidar_sigma_m, loss)
+        {
+            p.add_factor(Box::new(f), None)?;
+        }
+        Ok(n)
+    }
+
+    /// One LiDAR factor per keyframe not already in the map; returns the newest's match count.
+    fn add_lidar(&self, p: &mut Problem) -> Result<usize> {
+        let mut newest = 0;
+        if self.map.is_empty() {
+            return Ok(0);
+        }
+        for kf in self.keyframes.iter().filter(|k| !k.in_map) {
+            let pose = kf.state.world_from_body;
+            newest = self.add_lidar_factor(p, kf.seq, &kf.edges, &kf.planes, &self.map, &pose)?;
+        }
+        Ok(newest)
+    }
+
+    fn read_back(&mut self, p: &Problem) {
+        for kf in &mut self.keyframes {
+            if let Some(Value::Pose(x)) = p.value(pose_id(kf.seq)) {
+                kf.state.world_from_body = *x;
+            }
+            if let Some(Value::Vec3(v)) = p.value(vel_id(kf.seq)) {
+                kf.state.v_world = *v;
+            }
+            if let Some(Value::Bias(b)) = p.value(bias_id(kf.seq)) {
+                kf.state.bias = *b;
+            }
+        }
+    }
+
+    /// Folds the oldest keyframe (its priors, IMU link and LiDAR factor) into a prior on the
+    /// next one, and moves it into the matching map at its final estimate.
+    fn marginalize_oldest(&mut self, problem: Option<Problem>) -> Result<()> {
+        let problem = match problem {
+            Some(p) => p,
+            None => self.build()?.0,
+        };
+        let Some(old) = self.keyframes.front() else {
+            return Ok(());
+        };
+        let drop = [pose_id(old.seq), vel_id(old.seq), bias_id(old.seq)];
+        let m = marginalize(&problem, &drop, &self.params.marginal)?;
+        self.prior = m.prior;
+        if let Some(old) = self.keyframes.pop_front() {
+            if !old.in_map {
+                let frame = MergedFrame {
+                    t_ref: old.t,
+                    edges: old.edges,
+                    planes: old.planes,
+                    per_sensor: Vec::new(),
+                    bad_frames: Vec::new(),
+                };
+                self.map.insert(&old.state.world_from_body, &frame);
+            }
+        }
+        self.links.pop_front();
+        Ok(())
+    }
+}
