@@ -132,6 +132,9 @@ pub struct WindowReport {
     /// Preintegrations re-integrated because the bias moved.
     pub repropagated: usize,
     pub marginalized: bool,
+    /// Standard deviations of the newest keyframe's bias `[gyro (rad/s); accel (m/s^2)]`
+    /// from the window's information (`None` when it is singular).
+    pub bias_sigma: Option<[f64; 6]>,
 }
 
 /// The sliding window (see module docs).
@@ -323,6 +326,7 @@ impl SlidingWindow {
             lidar_matches: 0,
             repropagated: 0,
             marginalized: false,
+            bias_sigma: None,
         };
         if self.keyframes.len() < 2 {
             return Ok((report, None));
@@ -345,6 +349,9 @@ impl SlidingWindow {
             report.lm_iterations += s.iterations;
             report.lidar_matches = matches;
             report.rounds += 1;
+        }
+        if let (Some(p), Some(kf)) = (&last, self.keyframes.back()) {
+            report.bias_sigma = bias_sigma(p, bias_id(kf.seq))?;
         }
         Ok((report, last))
     }
@@ -527,4 +534,22 @@ impl SlidingWindow {
         self.links.pop_front();
         Ok(())
     }
+}
+
+/// Marginal standard deviations of one bias variable: the square roots of the diagonal of its
+/// block of `H^-1` (Gauss-Newton information of the whole window, robust-weighted).
+fn bias_sigma(p: &Problem, id: VarId) -> Result<Option<[f64; 6]>> {
+    let (layout, h) = p.information()?;
+    let Some((off, 6)) = layout.find(id) else {
+        return Ok(None);
+    };
+    let Some(chol) = h.cholesky() else {
+        return Ok(None);
+    };
+    let cov = chol.inverse();
+    let mut out = [0.0; 6];
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = cov[(off + k, off + k)].max(0.0).sqrt();
+    }
+    Ok(Some(out))
 }
