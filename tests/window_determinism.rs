@@ -1,4 +1,5 @@
 //! Window mode (the default with an IMU) gives byte-identical outputs whatever the thread count.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 

@@ -3,6 +3,7 @@
 //! 0.25 s with perturbed initial states. The window must recover pose, velocity and bias, the
 //! bias within 2x its own (noise-implied) standard deviation, and marginalization must not
 //! change the newest estimate much compared with a window that keeps every keyframe.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use mmslam::calib::{ImuNoise, SensorId};
 use mmslam::features::{FeatureLabel, FeaturePoint};
@@ -10,7 +11,7 @@ use mmslam::geom::Pose;
 use mmslam::geom::lie::{exp_so3, log_so3};
 use mmslam::imu::{Accel, Bias, Gyro, ImuMeasurement, ImuState, gravity_world};
 use mmslam::merge::MergedFrame;
-use mmslam::odometry::{LocalMapParams, SlidingWindow, WindowParams, WindowReport};
+use mmslam::odometry::{LocalMap, LocalMapParams, SlidingWindow, WindowParams, WindowReport};
 use mmslam::time::Stamp;
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
@@ -163,6 +164,7 @@ fn run(size: usize) -> (ImuState, WindowReport) {
         gravity_world(9.80665),
         NOISE,
     );
+    let empty = LocalMap::new(&LocalMapParams::default());
     let mut last = None;
     let n = (END_S / KEYFRAME_S).round() as usize;
     for k in 0..=n {
@@ -185,7 +187,7 @@ fn run(size: usize) -> (ImuState, WindowReport) {
         let f = frame(t, &world, &mut rng);
         last = Some(
             window
-                .push(Stamp::from_secs_f64(t), &f, initial, &meas)
+                .push(Stamp::from_secs_f64(t), &f, initial, &meas, &empty)
                 .unwrap(),
         );
     }

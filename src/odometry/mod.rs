@@ -18,4 +18,6 @@ pub mod window;
 pub use lidar_factors::{Correspondence, KeyframeLidarFactor, find_correspondences};
 pub use local_map::{EdgeMatch, LocalMap, LocalMapParams, PlaneMatch};
 pub use scan_to_map::{RobustKernel, ScanToMapParams, ScanToMapResult, scan_to_map};
-pub use window::{OdometryMode, OdometryParams, SlidingWindow, WindowParams, WindowReport};
+pub use window::{
+    MatchMap, OdometryMode, OdometryParams, SlidingWindow, WindowParams, WindowReport,
+};

@@ -59,12 +59,26 @@ pub struct OdometryParams {
     pub mode: OdometryMode,
 }
 
+/// Which map window keyframes are matched against (see module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MatchMap {
+    /// The window's own map of keyframes that left the window (plus the first keyframe).
+    Marginalized,
+    /// The pipeline's local map of recent keyframes (window keyframes included, the newest
+    /// one not yet): denser, at the price of older window keyframes also matching their own
+    /// points.
+    #[default]
+    Local,
+}
+
 /// `[window]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WindowParams {
     /// Keyframes in the window (tau).
     pub size: usize,
+    pub match_map: MatchMap,
     /// Correspondence searches per window solve (each followed by an LM solve).
     pub rematch_rounds: usize,
     /// LM iterations per round.
@@ -91,6 +105,7 @@ impl Default for WindowParams {
     fn default() -> Self {
         WindowParams {
             size: 5,
+            match_map: MatchMap::default(),
             rematch_rounds: 2,
             lm_iterations: 4,
             max_corr_dist_m: 1.0,
@@ -147,6 +162,7 @@ pub struct SlidingWindow {
     links: VecDeque<Preintegration>,
     prior: Option<MarginalPriorFactor>,
     map: LocalMap,
+    map_params: LocalMapParams,
     next_seq: u64,
 }
 
@@ -175,6 +191,7 @@ impl SlidingWindow {
             links: VecDeque::new(),
             prior: None,
             map: LocalMap::new(map),
+            map_params: map.clone(),
             next_seq: 0,
         }
     }
@@ -281,6 +298,7 @@ impl SlidingWindow {
         frame: &MergedFrame,
         initial: ImuState,
         imu: &[ImuMeasurement],
+        local: &LocalMap,
     ) -> Result<WindowReport> {
         if let Some(prev) = self.keyframes.back() {
             if t <= prev.t {
@@ -306,17 +324,33 @@ impl SlidingWindow {
             in_map: first,
         });
         self.next_seq += 1;
-        let (mut report, problem) = self.solve()?;
-        if self.keyframes.len() > self.params.size.max(2) {
-            self.marginalize_oldest(problem)?;
-            report.marginalized = true;
-        }
-        Ok(report)
+        // The window's own map is moved out while the window borrows it for matching.
+        let mut own = std::mem::replace(&mut self.map, LocalMap::new(&self.map_params));
+        let use_local = self.params.match_map == MatchMap::Local && !local.is_empty();
+        let map = if use_local { local } else { &own };
+        let full = self.keyframes.len() > self.params.size.max(2);
+        let result = self.solve(map).and_then(|(mut report, problem)| {
+            report.marginalized = full;
+            let old = if full {
+                self.marginalize_oldest(problem, map)?
+            } else {
+                None
+            };
+            Ok((report, old))
+        });
+        let result = result.map(|(report, old)| {
+            if let Some((pose, frame)) = old {
+                own.insert(&pose, &frame);
+            }
+            report
+        });
+        self.map = own;
+        result
     }
 
     /// Rematch + LM rounds at the current estimates; returns the last round's problem (at the
     /// final values).
-    fn solve(&mut self) -> Result<(WindowReport, Option<Problem>)> {
+    fn solve(&mut self, map: &LocalMap) -> Result<(WindowReport, Option<Problem>)> {
         let mut report = WindowReport {
             keyframes: self.keyframes.len(),
             rounds: 0,
@@ -338,7 +372,7 @@ impl SlidingWindow {
         let mut last = None;
         for round in 0..self.params.rematch_rounds.max(1) {
             report.repropagated += self.repropagate();
-            let (mut problem, matches) = self.build()?;
+            let (mut problem, matches) = self.build(map)?;
             let s: SolveReport = problem.solve(&lm)?;
             self.read_back(&problem);
             last = Some(problem);
@@ -370,7 +404,7 @@ impl SlidingWindow {
 
     /// The window problem at the current estimates; also returns the newest keyframe's
     /// LiDAR match count.
-    fn build(&self) -> Result<(Problem, usize)> {
+    fn build(&self, map: &LocalMap) -> Result<(Problem, usize)> {
         let mut p = Problem::new();
         for kf in &self.keyframes {
             p.add_variable(pose_id(kf.seq), Value::Pose(kf.state.world_from_body));
@@ -379,7 +413,7 @@ impl SlidingWindow {
         }
         self.add_priors(&mut p)?;
         self.add_imu(&mut p)?;
-        let matches = self.add_lidar(&mut p)?;
+        let matches = self.add_lidar(&mut p, map)?;
         Ok((p, matches))
     }
 
@@ -480,14 +514,14 @@ impl SlidingWindow {
     }
 
     /// One LiDAR factor per keyframe not already in the map; returns the newest's match count.
-    fn add_lidar(&self, p: &mut Problem) -> Result<usize> {
+    fn add_lidar(&self, p: &mut Problem, map: &LocalMap) -> Result<usize> {
         let mut newest = 0;
-        if self.map.is_empty() {
+        if map.is_empty() {
             return Ok(0);
         }
         for kf in self.keyframes.iter().filter(|k| !k.in_map) {
             let pose = kf.state.world_from_body;
-            newest = self.add_lidar_factor(p, kf.seq, &kf.edges, &kf.planes, &self.map, &pose)?;
+            newest = self.add_lidar_factor(p, kf.seq, &kf.edges, &kf.planes, map, &pose)?;
         }
         Ok(newest)
     }
@@ -508,31 +542,33 @@ impl SlidingWindow {
 
     /// Folds the oldest keyframe (its priors, IMU link and LiDAR factor) into a prior on the
     /// next one, and moves it into the matching map at its final estimate.
-    fn marginalize_oldest(&mut self, problem: Option<Problem>) -> Result<()> {
+    fn marginalize_oldest(
+        &mut self,
+        problem: Option<Problem>,
+        map: &LocalMap,
+    ) -> Result<Option<(crate::geom::Pose, MergedFrame)>> {
         let problem = match problem {
             Some(p) => p,
-            None => self.build()?.0,
+            None => self.build(map)?.0,
         };
         let Some(old) = self.keyframes.front() else {
-            return Ok(());
+            return Ok(None);
         };
         let drop = [pose_id(old.seq), vel_id(old.seq), bias_id(old.seq)];
         let m = marginalize(&problem, &drop, &self.params.marginal)?;
         self.prior = m.prior;
-        if let Some(old) = self.keyframes.pop_front() {
-            if !old.in_map {
-                let frame = MergedFrame {
-                    t_ref: old.t,
-                    edges: old.edges,
-                    planes: old.planes,
-                    per_sensor: Vec::new(),
-                    bad_frames: Vec::new(),
-                };
-                self.map.insert(&old.state.world_from_body, &frame);
-            }
-        }
         self.links.pop_front();
-        Ok(())
+        let Some(old) = self.keyframes.pop_front().filter(|k| !k.in_map) else {
+            return Ok(None);
+        };
+        let frame = MergedFrame {
+            t_ref: old.t,
+            edges: old.edges,
+            planes: old.planes,
+            per_sensor: Vec::new(),
+            bad_frames: Vec::new(),
+        };
+        Ok(Some((old.state.world_from_body, frame)))
     }
 }
 

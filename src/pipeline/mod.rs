@@ -293,7 +293,13 @@ impl<'a> Pipeline<'a> {
             return Ok(None);
         };
         let mut clock = Stopwatch::start();
-        let report = window.push(t.max(sweep.end), frame, initial, &self.imu_since_keyframe)?;
+        let report = window.push(
+            t.max(sweep.end),
+            frame,
+            initial,
+            &self.imu_since_keyframe,
+            &self.local_map,
+        )?;
         if let Some((t, state)) = window.latest() {
             self.motion.set_state(t, state);
             est.world_from_body = state.world_from_body;
