@@ -64,6 +64,29 @@ impl Config {
                 self.keyframes.min_rotation_rad,
             ),
             ("keyframes.max_interval_s", self.keyframes.max_interval_s),
+            ("window.max_corr_dist_m", self.window.max_corr_dist_m),
+            ("window.lidar_sigma_m", self.window.lidar_sigma_m),
+            ("window.lidar_huber_sigmas", self.window.lidar_huber_sigmas),
+            (
+                "window.first_rotation_sigma_rad",
+                self.window.first_rotation_sigma_rad,
+            ),
+            (
+                "window.first_position_sigma_m",
+                self.window.first_position_sigma_m,
+            ),
+            (
+                "window.first_velocity_sigma_m_s",
+                self.window.first_velocity_sigma_m_s,
+            ),
+            (
+                "window.first_gyro_bias_sigma_rad_s",
+                self.window.first_gyro_bias_sigma_rad_s,
+            ),
+            (
+                "window.first_accel_bias_sigma_m_s2",
+                self.window.first_accel_bias_sigma_m_s2,
+            ),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -71,6 +94,12 @@ impl Config {
                     "{key} = {v} must be a positive number"
                 )));
             }
+        }
+        if self.window.size < 2 {
+            return Err(Error::Config(format!(
+                "window.size = {} must be at least 2 keyframes",
+                self.window.size
+            )));
         }
         Ok(())
     }
@@ -92,5 +121,21 @@ mod tests {
         assert!(err.to_string().contains("max_latency"), "{err}");
         let err = Config::from_toml_str("[sync]\nmax_latency_s = -1.0\n").unwrap_err();
         assert!(err.to_string().contains("sync.max_latency_s"), "{err}");
+    }
+
+    #[test]
+    fn odometry_mode_and_window_keys_parse() {
+        let cfg = Config::from_toml_str("[odometry]\nmode = \"scan_to_map\"\n[window]\nsize = 7\n")
+            .unwrap();
+        assert_eq!(cfg.odometry.mode, crate::odometry::OdometryMode::ScanToMap);
+        assert_eq!(cfg.window.size, 7);
+        assert_eq!(
+            Config::default().odometry.mode,
+            crate::odometry::OdometryMode::Window
+        );
+        let err = Config::from_toml_str("[window]\nsize = 1\n").unwrap_err();
+        assert!(err.to_string().contains("window.size"), "{err}");
+        let err = Config::from_toml_str("[window]\nlidar_sigma_m = 0.0\n").unwrap_err();
+        assert!(err.to_string().contains("window.lidar_sigma_m"), "{err}");
     }
 }

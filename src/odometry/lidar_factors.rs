@@ -229,3 +229,66 @@ impl Factor for KeyframeLidarFactor {
         "keyframe_lidar"
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::numeric::check_jacobians;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    fn factor(delta: f64) -> KeyframeLidarFactor {
+        let matches = vec![
+            Correspondence::Plane {
+                point_body: Vector3::new(2.0, -1.0, 0.5),
+                centroid: Vector3::new(3.0, 0.0, 0.0),
+                normal: Vector3::new(1.0, 0.2, -0.1).normalize(),
+            },
+            Correspondence::Line {
+                point_body: Vector3::new(-1.0, 4.0, 1.0),
+                point: Vector3::new(0.0, 3.0, 0.0),
+                direction: Vector3::new(0.1, 0.3, 1.0).normalize(),
+            },
+        ];
+        KeyframeLidarFactor::new(VarId(0), matches, 0.05, Loss::Huber { delta }).unwrap()
+    }
+
+    fn pose() -> Value {
+        Value::Pose(Pose::from_parts(
+            Translation3::new(0.3, -0.2, 0.1),
+            UnitQuaternion::from_euler_angles(0.1, -0.2, 0.4),
+        ))
+    }
+
+    /// In the quadratic region of the kernel the IRLS rows are the plain whitened residuals,
+    /// so the analytic Jacobian must match central differences of `residual`.
+    #[test]
+    fn jacobians_match_numeric_differentiation() {
+        let worst = check_jacobians(&factor(1e6), &[pose()], 1e-6).unwrap();
+        assert!(worst < 1e-6, "worst relative Jacobian error {worst}");
+    }
+
+    /// The residual rows carry the exact robust cost: `|r|^2 = sum rho(s_i)`.
+    #[test]
+    fn residual_norm_is_the_robust_cost() {
+        let f = factor(0.5);
+        let v = pose();
+        let lin_plain = factor(1e6).residual(&[&v]).unwrap();
+        let mut expected = 0.0;
+        let (a, b) = (
+            lin_plain.rows(0, 1).norm_squared(),
+            lin_plain.rows(1, 3).norm_squared(),
+        );
+        for s in [a, b] {
+            expected += Loss::Huber { delta: 0.5 }.evaluate(s).0;
+        }
+        let got = f.residual(&[&v]).unwrap().norm_squared();
+        assert!(
+            (got - expected).abs() < 1e-9 * expected.max(1.0),
+            "{got} vs {expected}"
+        );
+        assert!(
+            a > 0.25 && b > 0.25,
+            "both points must be in the linear part of the kernel"
+        );
+    }
+}
