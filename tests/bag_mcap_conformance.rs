@@ -2,6 +2,7 @@
 //! not, compressed or not, with or without indexes, summary, statistics, padding, repeated
 //! records): every message comes out with its channel's topic, its log time and its exact bytes,
 //! in log-time order (ties in file order), for every variant.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
 mod common;
 
@@ -47,7 +48,11 @@ fn read_all(path: &Path) -> Vec<(String, i64, Vec<u8>)> {
     src.messages(&all)
         .map(|m| {
             let m = m.unwrap();
-            (src.topics()[m.topic].name.clone(), m.log_time.0, m.data)
+            (
+                src.topics()[m.topic].name.clone(),
+                m.log_time.0,
+                m.data.to_vec(),
+            )
         })
         .collect()
 }

@@ -63,6 +63,7 @@ def _fmt_ns(ns):
 
 def run(cfg: Config):
     t_wall0 = time.time()
+    t_cpu0 = time.process_time()
     from .geometry import set_threads
 
     set_threads(cfg.threads)
@@ -303,7 +304,8 @@ def run(cfg: Config):
                     velodyne_mean_per_sweep=stats["vlp_points"] / max(n_vlp, 1),
                     livox_total=stats["livox_points"], livox_returns=stats["livox_valid"]),
         scene=dict(primitives=scene.n_prims, **scene.description),
-        timing_s=dict(total=wall, ray_casting=stats["t_cast"], serialisation_and_writing=stats["t_ser"]),
+        timing_s=dict(total=wall, cpu=time.process_time() - t_cpu0, ray_casting=stats["t_cast"],
+                      serialisation_and_writing=stats["t_ser"]),
     )
     with open(out / "meta.json", "w") as f:
         json.dump(meta, f, indent=1, default=float)
@@ -319,7 +321,7 @@ def write_rig(path, rig: Rig, imu: ImuModel):
     ql = quat_from_rot(rig.R_bl[None])[0]
 
     def v(a):
-        return "[" + ", ".join(f"{x:.9g}" for x in a) + "]"
+        return "[" + ", ".join(repr(float(round(x, 12))) for x in a) + "]"  # always a TOML float
 
     txt = f"""# mmslam rig: body = IMU frame; translation in metres; quaternion x,y,z,w; t_imu = t_sensor + time_offset_s
 # written by mmsim (ground truth of the simulation)

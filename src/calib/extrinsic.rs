@@ -59,6 +59,12 @@ pub struct ExtrinsicParams {
     pub max_rmse_m: f64,
     /// Refuse above this Hessian condition number (a degenerate scene: corridor, one plane).
     pub max_condition_number: f64,
+    /// Refuse when the Gauss-Newton one-sigma translation uncertainty of any axis exceeds this,
+    /// metres (too few or too sparse common surfaces in some direction). The estimate assumes
+    /// independent residuals, so it is optimistic: keep it well below the accuracy you need.
+    pub max_translation_std_m: f64,
+    /// The same for rotation, degrees.
+    pub max_rotation_std_deg: f64,
 }
 
 impl Default for ExtrinsicParams {
@@ -97,15 +103,21 @@ impl Default for ExtrinsicParams {
                         voxel_size_m: 0.1,
                         max_correspondence_distance_m: 0.25,
                     },
+                    Stage {
+                        voxel_size_m: 0.05,
+                        max_correspondence_distance_m: 0.2,
+                    },
                 ],
                 kernel: RobustKernel::Huber { scale_m: 0.1 },
                 ..GicpParams::default()
             },
             overlap_distance_m: 0.2,
-            min_overlap: 0.15,
+            min_overlap: 0.05,
             min_overlap_points: 300,
             max_rmse_m: 0.1,
             max_condition_number: 1e4,
+            max_translation_std_m: 0.005,
+            max_rotation_std_deg: 0.1,
         }
     }
 }
@@ -119,6 +131,10 @@ pub struct ExtrinsicQuality {
     pub rmse_m: f64,
     pub condition_number: f64,
     pub min_eigenvalue: f64,
+    /// Largest one-sigma translation uncertainty over the axes (Gauss-Newton), metres.
+    pub translation_std_m: f64,
+    /// Largest one-sigma rotation uncertainty over the axes (Gauss-Newton), degrees.
+    pub rotation_std_deg: f64,
     pub iterations: usize,
     pub converged: bool,
     pub reference_points: usize,
@@ -205,6 +221,7 @@ pub fn estimate(
     let t = PreparedCloud::new(&target, finest, &p.gicp.covariance)?;
     let s = crate::registration::voxel::downsample(&source, finest);
     let (ov, ov_n) = overlap(&t.tree, &s, &r.target_from_source, p.overlap_distance_m);
+    let std = gicp::pose_std(&r).unwrap_or([f64::INFINITY; 6]);
     let q = ExtrinsicQuality {
         fitness: r.fitness,
         overlap: ov,
@@ -212,6 +229,11 @@ pub fn estimate(
         rmse_m: r.rmse_m,
         condition_number: r.condition_number,
         min_eigenvalue: r.min_eigenvalue,
+        translation_std_m: std[3..].iter().fold(0.0, |a: f64, b| a.max(*b)),
+        rotation_std_deg: std[..3]
+            .iter()
+            .fold(0.0, |a: f64, b| a.max(*b))
+            .to_degrees(),
         iterations: r.iterations,
         converged: r.converged,
         reference_points: target.len(),
@@ -249,6 +271,16 @@ pub fn check(name: &str, q: &ExtrinsicQuality, p: &ExtrinsicParams) -> Result<()
         return fail(format!(
             "degenerate geometry: Hessian condition number {:.3e} > {:.1e} (the common view lacks planes in three directions)",
             q.condition_number, p.max_condition_number
+        ));
+    }
+    if q.translation_std_m > p.max_translation_std_m || q.rotation_std_deg > p.max_rotation_std_deg
+    {
+        return fail(format!(
+            "poorly constrained: 1-sigma uncertainty {:.1} mm / {:.3} deg exceeds {:.1} mm / {:.3} deg (too few common points, or surfaces in too few directions; record longer still, closer to structure)",
+            q.translation_std_m * 1e3,
+            q.rotation_std_deg,
+            p.max_translation_std_m * 1e3,
+            p.max_rotation_std_deg
         ));
     }
     Ok(())

@@ -8,11 +8,14 @@
 //! body point `p` mapped to `p_w = R p + t`: `d p_w / d dtheta = -R [p]x`, `d p_w / d dt = R`.
 //!
 //! Degeneracy: the 6x6 Gauss-Newton Hessian `H = sum w J^T J` is scaled so rotation is in metres
-//! at the frame's RMS range `L` (`H' = S^-1 H S^-1`, `S = diag(L, L, L, 1, 1, 1)`) and divided
-//! by the total weight, making its eigenvalues the fraction of unit-residual information per
-//! direction (0.1-0.3 in a box room; along a featureless corridor's axis about 1e-4, and about
-//! 5e-3 for the roll about that axis, whose lever arm is only the corridor's half-width against
-//! an RMS range of ~9 m: the default threshold 0.002 separates the two).
+//! at a lever arm `L = rotation_scale_m` (`H' = S^-1 H S^-1`, `S = diag(L, L, L, 1, 1, 1)`) and
+//! divided by the total weight, making its eigenvalues the fraction of unit-residual information
+//! per direction: 0.1-0.3 in a box room; along a featureless corridor's axis about 1e-4, and
+//! about 4e-3 for the roll about that axis (lever arm only the corridor's half-width); on
+//! simulator sweeps (`mmsim` office and hall, VLP-16 alone) the weakest direction, the roll,
+//! gave 4.6e-3. The default threshold 0.002 separates these. A fixed `L` keeps the measure
+//! independent of the room size (with `L` = the RMS range, 20 m in the hall, the same roll
+//! read 1.2e-3 and was flagged).
 //! Directions with eigenvalue below `degenerate_eigenvalue` get no update: the step is the
 //! pseudo-inverse solution restricted to the well-constrained eigenvectors, so the pose keeps
 //! the prediction along degenerate directions. The frame is then reported `degenerate`.
@@ -59,6 +62,9 @@ pub struct ScanToMapParams {
     pub min_matches: usize,
     /// Normalized Hessian eigenvalue below which a direction is degenerate (see module docs).
     pub degenerate_eigenvalue: f64,
+    /// Length `L` (m) that converts rotation into metres for the degeneracy test; 0 uses the
+    /// frame's RMS range instead.
+    pub rotation_scale_m: f64,
     /// Adaptive outlier gate: from the second iteration on, residuals larger than
     /// `gate_sigmas` robust standard deviations (1.4826 x median of the previous iteration's
     /// matched residuals) get no weight. Removes wrong matches near map corners, where a few
@@ -81,10 +87,11 @@ impl Default for ScanToMapParams {
             corr_dist_shrink: 0.6,
             kernel: RobustKernel::Huber,
             kernel_scale_m: 0.1,
-            converge_rotation_rad: 1e-6,
-            converge_translation_m: 1e-5,
+            converge_rotation_rad: 1e-5,
+            converge_translation_m: 1e-4,
             min_matches: 30,
             degenerate_eigenvalue: 0.002,
+            rotation_scale_m: 10.0,
             gate_sigmas: 3.0,
             gate_min_m: 0.01,
             edge_weight: 1.0,
@@ -100,7 +107,8 @@ pub struct ScanToMapResult {
     pub iterations: usize,
     /// The step fell below the convergence bounds (false: iteration cap or too few matches).
     pub converged: bool,
-    /// Matches at the final pose (within the outlier gate).
+    /// Matches at the final pose (within the outlier gate). When converged, these and the
+    /// Hessian come from the last iteration, whose step was below the convergence bounds.
     pub num_edge_matches: usize,
     pub num_plane_matches: usize,
     /// Matches rejected by the outlier gate at the final pose.
@@ -180,24 +188,30 @@ pub fn scan_to_map(
     prediction: &Pose,
     params: &ScanToMapParams,
 ) -> ScanToMapResult {
-    let scale = rms_range(frame);
+    let scale = if params.rotation_scale_m > 0.0 {
+        params.rotation_scale_m
+    } else {
+        rms_range(frame)
+    };
     let mut pose = *prediction;
     let mut max_d = params.max_corr_dist_start_m.max(params.max_corr_dist_end_m);
-    let (mut iterations, mut converged, mut gate) = (0, false, f64::INFINITY);
+    let (mut iterations, mut gate, mut last) = (0, f64::INFINITY, None);
     while iterations < params.max_iterations {
         let mut ne = linearize(frame, map, &pose, max_d, gate, params);
         if ne.matches() < params.min_matches.max(6) {
             break;
         }
         iterations += 1;
+        let used_gate = gate;
+        let at_end = max_d <= params.max_corr_dist_end_m;
         gate = ne.next_gate(params);
         let (delta, _, _) = remapped_step(&ne, scale, params.degenerate_eigenvalue);
         pose = retract(&pose, &delta);
-        let at_end = max_d <= params.max_corr_dist_end_m;
         let small = delta.fixed_rows::<3>(0).norm() < params.converge_rotation_rad
             && delta.fixed_rows::<3>(3).norm() < params.converge_translation_m;
         if at_end && small {
-            converged = true;
+            // The step is below the bounds: this linearization describes the final pose.
+            last = Some((ne, used_gate));
             break;
         }
         max_d = (max_d * params.corr_dist_shrink).max(params.max_corr_dist_end_m);
@@ -205,18 +219,19 @@ pub fn scan_to_map(
     let solve = Solve {
         pose,
         iterations,
-        converged,
         gate,
+        last,
     };
     finish(frame, map, solve, scale, params)
 }
 
-/// State at the end of the iterations.
+/// State at the end of the iterations; `last` is the converged iteration's linearization and
+/// its gate (absent when the iterations stopped without converging).
 struct Solve {
     pose: Pose,
     iterations: usize,
-    converged: bool,
     gate: f64,
+    last: Option<(Normal, f64)>,
 }
 
 fn finish(
@@ -229,10 +244,14 @@ fn finish(
     let Solve {
         pose,
         iterations,
-        converged,
         gate,
+        last,
     } = solve;
-    let ne = linearize(frame, map, &pose, params.max_corr_dist_end_m, gate, params);
+    let converged = last.is_some();
+    let (ne, gate) = last.unwrap_or_else(|| {
+        let ne = linearize(frame, map, &pose, params.max_corr_dist_end_m, gate, params);
+        (ne, gate)
+    });
     let (_, min_eig, n_degenerate) = remapped_step(&ne, scale, params.degenerate_eigenvalue);
     let n = ne.matches();
     ScanToMapResult {
@@ -394,11 +413,7 @@ fn accumulate(
             continue;
         }
         let w = base_w * kernel_weight(params.kernel, params.kernel_scale_m, dist);
-        // J = A [-R [p]x, R]
-        let mut j = nalgebra::Matrix3x6::zeros();
-        j.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&(-t.a * rot * hat(&p)));
-        j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(t.a * rot));
+        let j = jacobian(&t.a, &rot, &p);
         ne.h += w * j.transpose() * j;
         ne.g += w * j.transpose() * r;
         ne.weight += w;
@@ -410,6 +425,15 @@ fn accumulate(
         }
     }
     ne
+}
+
+/// `d r / d [dtheta; dt] = A [-R [p]x, R]` for `r = A (R p + t - c)`.
+fn jacobian(a: &Matrix3<f64>, rot: &Matrix3<f64>, p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
+    let mut j = nalgebra::Matrix3x6::zeros();
+    j.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(-a * rot * hat(p)));
+    j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(a * rot));
+    j
 }
 
 /// IRLS weight of a residual with norm `r`.
