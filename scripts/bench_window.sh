@@ -3,7 +3,7 @@
 #   bash scripts/bench_window.sh DATA_DIR [OUT_DIR]
 # DATA_DIR holds <scenario>/<scenario>.mcap, rig.toml, gt.tum (scripts/simulate.py output).
 # Prints one row per scenario and mode: ATE RMSE (SE(3)-aligned), end-to-end drift, ms/sweep,
-# degenerate sweeps, and the final bias error against gt_bias.csv (last row).
+# degenerate sweeps (end-to-end is meaningful only for scenarios that return to the start).
 set -euo pipefail
 DATA=${1:?data dir}
 OUT=${2:-/tmp/bench_window}
@@ -22,24 +22,11 @@ for d in "$DATA"/*/; do
     python3 - "$o" "$s" "$mode" <<'PY'
 import json,sys
 o,s,mode=sys.argv[1:]
-e=json.load(open(o+"/eval.json")); r=json.load(open(o+"/run.json"))
-def find(d,k):
-    if isinstance(d,dict):
-        for kk,v in d.items():
-            if kk==k: return v
-            x=find(v,k)
-            if x is not None: return x
-    if isinstance(d,list):
-        for v in d:
-            x=find(v,k)
-            if x is not None: return x
-ate=find(e,"ape"); e2e=find(e,"end_to_end")
-ate=ate.get("rmse") if isinstance(ate,dict) else ate
-e2e=e2e.get("translation_m", e2e.get("norm")) if isinstance(e2e,dict) else e2e
-fr=r["frames"]; t=r.get("timings",{})
-tot=sum(v for k,v in t.items() if k not in("decode_s","output_s") and isinstance(v,(int,float)))
+e=json.load(open(o+"/eval.json"))["results"][0]; r=json.load(open(o+"/run.json"))
+fr=r["frames"]; st=r.get("timings",{}).get("stages_s",{})
+tot=sum(v for k,v in st.items() if k not in ("decode_s","output_s"))
 deg=sum(1 for f in fr if f.get("degenerate"))
-print(f"{s:16s} {mode:12s} {100*ate:8.2f} {100*e2e:8.2f} {1000*tot/max(1,len(fr)):8.2f} {deg:6d}")
+print(f"{s:16s} {mode:12s} {100*e['ape.trans.rmse']:8.2f} {100*e['end_to_end.m']:8.2f} {1000*tot/max(1,len(fr)):8.2f} {deg:6d}")
 PY
   done
 done
