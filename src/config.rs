@@ -148,7 +148,7 @@ mod tests {
         assert_eq!(cfg.window.size, 7);
         assert_eq!(
             Config::default().odometry.mode,
-            crate::odometry::OdometryMode::Window
+            crate::odometry::OdometryMode::ScanToMap
         );
         let err = Config::from_toml_str("[window]\nsize = 1\n").unwrap_err();
         assert!(err.to_string().contains("window.size"), "{err}");

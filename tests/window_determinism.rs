@@ -15,7 +15,8 @@ use std::path::Path;
 fn outputs(threads: usize, dir: &Path) -> Vec<(String, Vec<u8>)> {
     let bag = common::testdata("tiny/tiny.mcap");
     let rig = Rig::load(&common::testdata("tiny/rig.toml")).unwrap();
-    let config = Config::default();
+    let mut config = Config::default();
+    config.odometry.mode = mmslam::odometry::OdometryMode::Window;
     let options = RunOptions::default();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)

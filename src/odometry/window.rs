@@ -46,9 +46,11 @@ use std::collections::VecDeque;
 #[serde(rename_all = "snake_case")]
 pub enum OdometryMode {
     /// Sliding window over keyframes (needs an IMU; falls back to `scan_to_map` without one).
-    #[default]
+    /// Experimental: it diverged on the full corridor scenario (docs/estimator.md).
     Window,
-    /// Single-pose scan-to-map per sweep (issue 6), IMU used for prediction and deskew only.
+    /// Single-pose scan-to-map per sweep, IMU used for prediction and deskew. The default: the
+    /// most accurate mode measured on the simulator scenarios (docs/benchmarks.md).
+    #[default]
     ScanToMap,
 }
 
