@@ -28,6 +28,11 @@ pub struct CalibParams {
     pub reference_lidar: Option<String>,
     /// Estimate clock offsets (needs motion after the still segment).
     pub estimate_time_offsets: bool,
+    /// An estimated clock offset replaces the initial one only when the two differ by more
+    /// than this many standard deviations of the estimate: a difference the data cannot
+    /// distinguish from noise would only move a correct offset (a LiDAR sharing the IMU's
+    /// clock, a PTP-synced rig) by the estimator's noise. The estimate is always reported.
+    pub min_offset_change_sigmas: f64,
     /// Seconds kept clear of each end of the still segment when picking frames (covers clock
     /// offsets up to this size).
     pub segment_margin_s: f64,
@@ -45,6 +50,7 @@ impl Default for CalibParams {
         Self {
             reference_lidar: None,
             estimate_time_offsets: true,
+            min_offset_change_sigmas: 2.0,
             segment_margin_s: 0.25,
             still_max_motion_m: 0.03,
             still_max_motion_deg: 0.3,
@@ -298,7 +304,9 @@ pub fn calibrate(
                 off0,
                 &p.time_offset,
             )?;
-            if let Some(out) = rig.lidars.get_mut(k) {
+            let significant =
+                (est.time_offset_s - off0).abs() > p.min_offset_change_sigmas * est.std_s;
+            if let Some(out) = rig.lidars.get_mut(k).filter(|_| significant) {
                 out.time_offset_s = est.time_offset_s;
             }
             if let Some(r) = reports.get_mut(k) {
