@@ -2,8 +2,9 @@
 # Accuracy and speed of mmslam on the simulator scenarios, mode by mode (the paper's Table II
 # shape), side by side with the KISS-ICP baseline when its results exist.
 #   scripts/bench_accuracy.sh [SIM_DIR=data/sim] [scenario ...]
-# Generates nothing: run scripts/gen_scenarios.sh first (and scripts/kiss_baseline.sh for the
-# KISS-ICP rows). Writes results/accuracy/<scenario>/<mode>/{trajectory.tum,run.json,eval.json}
+# Generates nothing: run scripts/gen_scenarios.sh first. With RUN_KISS=1 it also runs
+# scripts/kiss_baseline.sh (KISS-ICP on the VLP-16 topic; needs .venv-peers, see that script) so
+# the table has the KISS-ICP rows of the same data; without it, existing KISS results are used. Writes results/accuracy/<scenario>/<mode>/{trajectory.tum,run.json,eval.json}
 # and prints a markdown table (also saved as results/accuracy/table.md).
 # Modes: fused (all LiDARs + IMU), V+I, H+I, V (no IMU); extra modes via MODES="...".
 set -euo pipefail
@@ -13,6 +14,9 @@ shift || true
 SCEN=${*:-office corridor hall street}
 MODES=${MODES:-"fused vi hi v"}
 OUT=${OUT:-results/accuracy}
+if [ "${RUN_KISS:-0}" = 1 ]; then
+  bash scripts/kiss_baseline.sh "$SIM" $SCEN
+fi
 cargo build --release -q -p mmslam-cli
 BIN=$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release/mmslam
 for s in $SCEN; do
