@@ -115,6 +115,21 @@ impl PreparedCloud {
     }
 }
 
+/// Index of the target point nearest to source point `i` moved by `t`, if within
+/// `sqrt(max_dist2)` (the association step shared by GICP and point-to-plane ICP).
+pub(crate) fn nearest_within(
+    target: &PreparedCloud,
+    source: &PreparedCloud,
+    t: &Pose,
+    i: usize,
+    max_dist2: f64,
+) -> Option<usize> {
+    let p = source.points().get(i)?;
+    let tp = t * nalgebra::Point3::from(*p);
+    let nn = target.tree.nearest(&tp.coords)?;
+    (nn.dist2 <= max_dist2).then_some(nn.index)
+}
+
 struct GicpCost<'a> {
     target: &'a PreparedCloud,
     source: &'a PreparedCloud,
@@ -127,10 +142,7 @@ impl CorrespondenceCost for GicpCost<'_> {
     }
 
     fn associate(&self, t: &Pose, i: usize) -> Option<usize> {
-        let p = self.source.points().get(i)?;
-        let tp = t * nalgebra::Point3::from(*p);
-        let nn = self.target.tree.nearest(&tp.coords)?;
-        (nn.dist2 <= self.max_dist2).then_some(nn.index)
+        nearest_within(self.target, self.source, t, i, self.max_dist2)
     }
 
     fn residual(&self, t: &Pose, i: usize, j: usize) -> Option<Correspondence> {

@@ -1,7 +1,7 @@
 //! Point-to-plane ICP (Chen & Medioni 1992): residual `n_q^T (q - T p)` with the target normal
 //! `n_q`, i.e. the solver's information matrix `n n^T`. Same stages and optimizer as GICP.
 
-use super::gicp::{GicpParams, PreparedCloud, RegistrationResult, to_result};
+use super::gicp::{GicpParams, PreparedCloud, RegistrationResult, nearest_within, to_result};
 use super::solver::{self, Correspondence, CorrespondenceCost};
 use crate::error::{Error, Result};
 use crate::geom::Pose;
@@ -22,10 +22,7 @@ impl CorrespondenceCost for PlaneCost<'_> {
     }
 
     fn associate(&self, t: &Pose, i: usize) -> Option<usize> {
-        let p = self.source.points().get(i)?;
-        let tp = t * nalgebra::Point3::from(*p);
-        let nn = self.target.tree.nearest(&tp.coords)?;
-        (nn.dist2 <= self.max_dist2).then_some(nn.index)
+        nearest_within(self.target, self.source, t, i, self.max_dist2)
     }
 
     fn residual(&self, t: &Pose, i: usize, j: usize) -> Option<Correspondence> {
