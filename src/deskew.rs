@@ -10,6 +10,7 @@ use crate::decode::LidarPoint;
 use crate::geom::Pose;
 use crate::geom::pose::interpolate;
 use crate::time::Stamp;
+use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -94,27 +95,65 @@ impl MotionTable {
     /// `end_from_body(t)`; clamped to the table's span (points slightly outside it keep the
     /// nearest pose rather than being extrapolated).
     pub fn end_from_body_at(&self, t: Stamp) -> Pose {
-        let last = self.end_from_body.len().saturating_sub(1);
-        let rel = (t.0 - self.t0.0).max(0);
-        let i = ((rel / self.step_ns) as usize).min(last);
-        let frac = ((rel - i as i64 * self.step_ns) as f64 / self.step_ns as f64).clamp(0.0, 1.0);
+        let (i, frac) = self.locate(t);
         match (self.end_from_body.get(i), self.end_from_body.get(i + 1)) {
             (Some(a), Some(b)) => interpolate(a, b, frac),
             (Some(a), None) => *a,
             _ => Pose::identity(),
         }
     }
+
+    /// Table index at or before `t` (clamped) and the fraction of the step after it.
+    fn locate(&self, t: Stamp) -> (usize, f64) {
+        let last = self.end_from_body.len().saturating_sub(1);
+        let rel = (t.0 - self.t0.0).max(0);
+        let i = ((rel / self.step_ns) as usize).min(last);
+        let frac = ((rel - i as i64 * self.step_ns) as f64 / self.step_ns as f64).clamp(0.0, 1.0);
+        (i, frac)
+    }
+}
+
+/// `lidar_end_from_lidar_t` at one table time, as rotation matrix and translation.
+#[derive(Clone, Copy)]
+struct Affine {
+    r: Matrix3<f64>,
+    t: Vector3<f64>,
+}
+
+impl Affine {
+    fn apply(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        self.r * p + self.t
+    }
 }
 
 /// Moves `points` (LiDAR frame, measured at their own times) to the sweep reference time.
+///
+/// The transform is evaluated at the table times once per sweep; a point between two table
+/// times gets the linear blend of the two transformed positions. Against interpolating the pose
+/// on the manifold this differs by about `theta^2 / 8` times the range, `theta` the rotation of
+/// one table step: at 2 ms steps and 200 deg/s, 0.6 mm at 100 m.
 pub fn deskew_points(points: &mut [LidarPoint], body_from_lidar: &Pose, motion: &MotionTable) {
     let lidar_from_body = body_from_lidar.inverse();
+    let table: Vec<Affine> = motion
+        .end_from_body
+        .iter()
+        .map(|end_from_body| {
+            let m = lidar_from_body * end_from_body * body_from_lidar;
+            Affine {
+                r: m.rotation.to_rotation_matrix().into_inner(),
+                t: m.translation.vector,
+            }
+        })
+        .collect();
     points.par_chunks_mut(CHUNK).for_each(|chunk| {
         for p in chunk {
-            let end_from_body = motion.end_from_body_at(p.t);
-            let lidar_end_from_lidar_t = lidar_from_body * end_from_body * body_from_lidar;
-            let q = lidar_end_from_lidar_t
-                * nalgebra::Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
+            let (i, frac) = motion.locate(p.t);
+            let x = Vector3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
+            let q = match (table.get(i), table.get(i + 1)) {
+                (Some(a), Some(b)) => a.apply(&x) * (1.0 - frac) + b.apply(&x) * frac,
+                (Some(a), None) => a.apply(&x),
+                _ => x,
+            };
             p.xyz = [q.x as f32, q.y as f32, q.z as f32];
         }
     });

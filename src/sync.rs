@@ -233,12 +233,9 @@ impl Synchronizer {
         let start = self.last_end.or(self.first_time).unwrap_or(end);
         let mut lidars = Vec::with_capacity(self.pending.len());
         for (i, queue) in self.pending.iter_mut().enumerate() {
-            let (inside, rest): (Vec<LidarPoint>, Vec<LidarPoint>) =
-                queue.drain(..).partition(|p| p.t < end);
-            *queue = rest;
             lidars.push(SensorPoints {
                 sensor: SensorId(i as u8),
-                points: inside,
+                points: take_before(queue, end),
             });
         }
         let imu = self.take_imu(start, end);
@@ -352,6 +349,22 @@ impl Synchronizer {
             ),
         );
     }
+}
+
+/// Removes and returns the points before `end`, keeping the order of both parts. Points are
+/// queued message by message, so usually everything before some index is inside and the rest
+/// after it: that case moves only the (short) rest; interleaved times fall back to a partition.
+fn take_before(queue: &mut Vec<LidarPoint>, end: Stamp) -> Vec<LidarPoint> {
+    let split = queue.iter().position(|p| p.t >= end).unwrap_or(queue.len());
+    let tail = queue.get(split..).unwrap_or(&[]);
+    if tail.iter().all(|p| p.t >= end) {
+        let rest = queue.split_off(split);
+        return std::mem::replace(queue, rest);
+    }
+    let (inside, rest): (Vec<LidarPoint>, Vec<LidarPoint>) =
+        queue.drain(..).partition(|p| p.t < end);
+    *queue = rest;
+    inside
 }
 
 fn secs_to_ns(s: f64) -> i64 {

@@ -34,7 +34,10 @@ fn partial_sections_keep_the_other_defaults_and_typos_fail() {
     let f: FeatureParams = toml::from_str("[solid_state]\nnoise_m = 0.05\n").unwrap();
     assert_eq!(f.solid_state.noise_m, 0.05);
     // the other fields of that section keep the *solid-state* defaults, not the spinning ones
-    assert_eq!(f.solid_state.knn, FeatureParams::default().solid_state.knn);
+    assert_eq!(
+        f.solid_state.cell_m,
+        FeatureParams::default().solid_state.cell_m
+    );
     assert_eq!(f.spinning, FeatureParams::default().spinning);
     assert!(toml::from_str::<FeatureParams>("[spinning]\nnoise = 0.05\n").is_err());
     let s: ScanToMapParams = toml::from_str("kernel = \"cauchy\"\n").unwrap();

@@ -106,7 +106,7 @@ impl Prefix {
 
 /// Eigenvalues of a symmetric 3x3 matrix, descending (trigonometric closed form; absolute error
 /// about 1e-8 of the largest, far below the straightness thresholds).
-fn sym3_eigenvalues(a: &Matrix3<f64>) -> [f64; 3] {
+pub(crate) fn sym3_eigenvalues(a: &Matrix3<f64>) -> [f64; 3] {
     let p1 = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
     let q = a.trace() / 3.0;
     let p2 = (a[(0, 0)] - q).powi(2) + (a[(1, 1)] - q).powi(2) + (a[(2, 2)] - q).powi(2) + 2.0 * p1;

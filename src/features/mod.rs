@@ -35,13 +35,13 @@
 //! A Livox line is the trace of one laser through a rosette-like pattern: neighbours in time are
 //! spatially adjacent over short spans, so steps 1-2 and the line-edge search of step 3 run along
 //! the line, but the trace itself curves at pattern turn-arounds, so "straight window" says
-//! nothing about planarity. Planes are instead decided by a 3D scatter test over the `knn`
-//! nearest points of the whole sweep (LiLi-OM's block idea without its fixed 6-line grid):
-//! `l3 < knn_plane_ratio * l2 + (1.5 noise)^2`. Line-edge candidates must also be non-planar
-//! over a wider neighbourhood (`l3 > knn_edge_min_ratio * l2 + (1.5 noise)^2`), which removes
-//! bends caused by the pattern on flat walls.
-//! The 3D search is the expensive step, so plane candidates are tested spread evenly over each
-//! sector only until its cap is reached.
+//! nothing about planarity. Planes are instead decided by a 3D scatter test over the points of
+//! the whole sweep in a small block of voxels around the point (LiLi-OM's block idea without
+//! its fixed 6-line grid; point moments per voxel, [`moments`]):
+//! `l3 < plane_ratio * l2 + (1.5 noise)^2`. Line-edge candidates must also be non-planar
+//! over a block centred on them (`l3 > corner_min_ratio * l2 + (1.5 noise)^2`), which removes
+//! bends caused by the pattern on flat walls. Plane candidates are tested spread evenly over
+//! each sector until its cap is reached.
 //!
 //! # Output
 //! [`FeatureSet`] with edges and planes in the sensor frame, ordered by channel then time.
@@ -49,14 +49,15 @@
 
 mod channel;
 pub mod label;
+mod moments;
 
 pub use label::FeatureLabel;
 
 use crate::calib::{LidarKind, SensorId};
 use crate::decode::LidarPoint;
-use crate::spatial::{KnnIndex, Neighbour, scatter};
 use crate::time::Stamp;
 use channel::{ChannelConfig, ChannelPt, PointEval};
+use moments::MomentGrid;
 use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -190,18 +191,17 @@ pub struct SolidStateParams {
     pub sectors: usize,
     pub max_edges_per_sector: usize,
     pub max_planes_per_sector: usize,
-    /// Neighbours (whole sweep, 3D) for the plane test: enough that their spread clearly
-    /// exceeds the range noise.
-    pub knn: usize,
-    /// Neighbours for confirming a line edge as non-planar: wider, so that a corner's two faces
-    /// leave the plane by more than the noise (few candidates, so the cost is small).
-    pub knn_edge: usize,
-    /// Neighbours farther than this (times range / 10 m, at least this) are not used.
-    pub knn_max_dist_m: f64,
-    /// Plane if `l3 < knn_plane_ratio * l2 + (1.5 noise)^2` over the `knn` neighbours.
-    pub knn_plane_ratio: f64,
-    /// A line edge needs `l3 > knn_edge_min_ratio * l2 + (1.5 noise)^2` over `knn_edge`.
-    pub knn_edge_min_ratio: f64,
+    /// Cell size (m) of the sweep-wide 3D neighbourhood (`features::moments`) within 20 m
+    /// range, doubling per range doubling beyond: planes are tested over a 2x2x2 block of
+    /// cells, corners over a block centred on the point.
+    pub cell_m: f64,
+    /// Fewest points in a neighbourhood for either test.
+    pub min_cell_points: u32,
+    /// Plane if `l3 < plane_ratio * l2 + (1.5 noise)^2` over the plane neighbourhood.
+    pub plane_ratio: f64,
+    /// A line edge needs `l3 > corner_min_ratio * l2 + (1.5 noise)^2` over the corner
+    /// neighbourhood.
+    pub corner_min_ratio: f64,
 }
 
 impl Default for SolidStateParams {
@@ -224,11 +224,10 @@ impl Default for SolidStateParams {
             sectors: 40,
             max_edges_per_sector: 10,
             max_planes_per_sector: 20,
-            knn: 32,
-            knn_edge: 96,
-            knn_max_dist_m: 0.5,
-            knn_plane_ratio: 0.05,
-            knn_edge_min_ratio: 0.02,
+            cell_m: 0.25,
+            min_cell_points: 8,
+            plane_ratio: 0.05,
+            corner_min_ratio: 0.02,
         }
     }
 }
@@ -301,7 +300,7 @@ pub fn extract_features(
         .map(|(_, pts)| channel::analyze(pts, &cfg))
         .collect();
     if kind == LidarKind::SolidState {
-        confirm_with_knn(&channels, &mut evals, &params.solid_state, &cfg);
+        confirm_in_3d(&channels, &mut evals, &params.solid_state, &cfg);
     }
     assemble(sensor, points, &channels, &evals, &cfg)
 }
@@ -327,53 +326,49 @@ fn group_channels(points: &[LidarPoint], cfg: &ChannelConfig) -> Vec<(u16, Vec<C
 }
 
 /// Solid-state plane and line-edge decisions from a 3D neighbourhood over the whole sweep.
-fn confirm_with_knn(
+fn confirm_in_3d(
     channels: &[(u16, Vec<ChannelPt>)],
     evals: &mut [Vec<PointEval>],
     params: &SolidStateParams,
     cfg: &ChannelConfig,
 ) {
-    let all: Vec<[f64; 3]> = channels
+    let all = channels
         .iter()
-        .flat_map(|(_, pts)| pts.iter().map(|c| [c.p.x, c.p.y, c.p.z]))
-        .collect();
-    let index = KnnIndex::new(&all);
-    let knn = Knn {
-        index: &index,
-        all: &all,
+        .flat_map(|(_, pts)| pts.iter().map(|c| (&c.p, c.range)));
+    let grid = MomentGrid::new(all, params.cell_m);
+    let nb = Neighbourhood {
+        grid: &grid,
         params,
     };
     channels
         .par_iter()
         .zip(evals.par_iter_mut())
-        .for_each(|((_, pts), ev)| knn.channel(pts, ev, cfg));
+        .for_each(|((_, pts), ev)| nb.channel(pts, ev, cfg));
 }
 
 /// The sweep-wide 3D neighbourhood used by the solid-state tests.
-struct Knn<'a> {
-    index: &'a KnnIndex,
-    all: &'a [[f64; 3]],
+struct Neighbourhood<'a> {
+    grid: &'a MomentGrid,
     params: &'a SolidStateParams,
 }
 
-impl Knn<'_> {
+impl Neighbourhood<'_> {
     fn channel(&self, pts: &[ChannelPt], ev: &mut [PointEval], cfg: &ChannelConfig) {
-        let mut nb = Vec::new();
         for (c, e) in pts.iter().zip(ev.iter_mut()) {
             e.plane_score = None;
-            if e.label == Some(FeatureLabel::Line) && !self.is_non_planar(c, &mut nb) {
+            if e.label == Some(FeatureLabel::Line) && !self.is_non_planar(c) {
                 e.label = None;
             }
         }
         let n = pts.len();
         for s in 0..cfg.sectors {
             let (lo, hi) = (n * s / cfg.sectors, n * (s + 1) / cfg.sectors);
-            self.sector_planes(pts, ev, lo, hi, cfg.max_planes_per_sector, &mut nb);
+            self.sector_planes(pts, ev, lo, hi, cfg.max_planes_per_sector);
         }
     }
 
-    /// Tests plane candidates spread evenly over the sector until `cap` are accepted, so the
-    /// 3D neighbourhood search (the expensive part) runs about `2 * cap` times per sector.
+    /// Tests plane candidates spread evenly over the sector until `cap` are accepted (so the
+    /// accepted planes are spread over the sector, not clustered on its flattest wall).
     fn sector_planes(
         &self,
         pts: &[ChannelPt],
@@ -381,13 +376,13 @@ impl Knn<'_> {
         lo: usize,
         hi: usize,
         cap: usize,
-        nb: &mut Vec<Neighbour>,
     ) {
         let cands: Vec<usize> = (lo..hi)
             .filter(|&i| ev.get(i).is_some_and(|e| e.usable && e.label.is_none()))
             .collect();
         let step = (cands.len() / (2 * cap).max(1)).max(1);
         let mut accepted = 0;
+        let noise2 = (1.5 * self.params.noise_m).powi(2);
         for &i in cands.iter().step_by(step) {
             if accepted >= cap {
                 break;
@@ -395,43 +390,24 @@ impl Knn<'_> {
             let (Some(c), Some(e)) = (pts.get(i), ev.get_mut(i)) else {
                 continue;
             };
-            let Some([_, l2, l3]) = self.eigenvalues(c, self.params.knn, nb) else {
+            let min = self.params.min_cell_points;
+            let Some([_, l2, l3]) = self.grid.plane_eigenvalues(&c.p, c.range, min) else {
                 continue;
             };
-            let noise2 = (1.5 * self.params.noise_m).powi(2);
-            if l2 > noise2 && l3 < self.params.knn_plane_ratio * l2 + noise2 {
+            if l2 > noise2 && l3 < self.params.plane_ratio * l2 + noise2 {
                 e.plane_score = Some(l3 / l2);
                 accepted += 1;
             }
         }
     }
 
-    /// A real corner spans two faces: its wider neighbourhood leaves the plane by clearly more
-    /// than the noise (a pattern turn-around on a flat wall does not).
-    fn is_non_planar(&self, c: &ChannelPt, nb: &mut Vec<Neighbour>) -> bool {
+    /// A real corner spans two faces: its neighbourhood leaves the plane by clearly more than
+    /// the noise (a pattern turn-around on a flat wall does not).
+    fn is_non_planar(&self, c: &ChannelPt) -> bool {
         let noise2 = (1.5 * self.params.noise_m).powi(2);
-        self.eigenvalues(c, self.params.knn_edge, nb)
-            .is_some_and(|[_, l2, l3]| l3 > self.params.knn_edge_min_ratio * l2 + noise2)
-    }
-
-    /// Scatter eigenvalues (descending) of the point's `k` nearest neighbours in the sweep,
-    /// `None` if fewer than 5 are within the (range-scaled) distance bound.
-    fn eigenvalues(&self, c: &ChannelPt, k: usize, nb: &mut Vec<Neighbour>) -> Option<[f64; 3]> {
-        self.index.nearest(&[c.p.x, c.p.y, c.p.z], k, nb);
-        let max_d = self.params.knn_max_dist_m * (c.range / 10.0).max(1.0);
-        let pts: Vec<Vector3<f64>> = nb
-            .iter()
-            .filter(|n| n.dist2 <= max_d * max_d)
-            .filter_map(|n| {
-                self.all
-                    .get(n.index)
-                    .map(|a| Vector3::new(a[0], a[1], a[2]))
-            })
-            .collect();
-        if pts.len() < 5 {
-            return None;
-        }
-        scatter(pts.iter().copied()).map(|s| s.lambda)
+        self.grid
+            .corner_eigenvalues(&c.p, c.range, self.params.min_cell_points)
+            .is_some_and(|[_, l2, l3]| l3 > self.params.corner_min_ratio * l2 + noise2)
     }
 }
 

@@ -73,6 +73,8 @@ impl Default for LocalMapParams {
 pub struct EdgeMatch {
     pub point: Vector3<f64>,
     pub direction: Vector3<f64>,
+    /// Distance from the query to the farthest neighbour used (m).
+    pub reach_m: f64,
 }
 
 /// A plane through `centroid` with unit `normal`.
@@ -80,6 +82,8 @@ pub struct EdgeMatch {
 pub struct PlaneMatch {
     pub centroid: Vector3<f64>,
     pub normal: Vector3<f64>,
+    /// Distance from the query to the farthest neighbour used (m).
+    pub reach_m: f64,
 }
 
 /// One keyframe's features in the world frame.
@@ -185,7 +189,7 @@ impl LocalMap {
         max_dist_m: f64,
         scratch: &mut Vec<Neighbour>,
     ) -> Option<EdgeMatch> {
-        let pts = neighbours(
+        let (pts, reach_m) = neighbours(
             &self.edge_index,
             &self.edges,
             p_w,
@@ -208,6 +212,7 @@ impl LocalMap {
         (max_dev <= self.params.edge_max_deviation_m).then_some(EdgeMatch {
             point: s.centroid,
             direction: d,
+            reach_m,
         })
     }
 
@@ -218,7 +223,7 @@ impl LocalMap {
         max_dist_m: f64,
         scratch: &mut Vec<Neighbour>,
     ) -> Option<PlaneMatch> {
-        let pts = neighbours(
+        let (pts, reach_m) = neighbours(
             &self.plane_index,
             &self.planes,
             p_w,
@@ -238,11 +243,13 @@ impl LocalMap {
         (max_dev <= self.params.plane_max_deviation_m).then_some(PlaneMatch {
             centroid: s.centroid,
             normal,
+            reach_m,
         })
     }
 }
 
-/// The `k` nearest points if there are `k` (at least 3) and the farthest is within `max_dist_m`.
+/// The `k` nearest points if there are `k` (at least 3) and the farthest is within
+/// `max_dist_m`, and the distance to the farthest.
 fn neighbours(
     index: &KnnIndex,
     pts: &[[f64; 3]],
@@ -250,17 +257,19 @@ fn neighbours(
     k: usize,
     max_dist_m: f64,
     scratch: &mut Vec<Neighbour>,
-) -> Option<Vec<Vector3<f64>>> {
+) -> Option<(Vec<Vector3<f64>>, f64)> {
     let k = k.max(3);
     index.nearest(&[q.x, q.y, q.z], k, scratch);
     let last = scratch.last()?;
     if scratch.len() < k || last.dist2 > max_dist_m * max_dist_m {
         return None;
     }
-    scratch
+    let reach_m = last.dist2.sqrt();
+    let found: Option<Vec<Vector3<f64>>> = scratch
         .iter()
         .map(|n| pts.get(n.index).map(|a| Vector3::new(a[0], a[1], a[2])))
-        .collect()
+        .collect();
+    found.map(|f| (f, reach_m))
 }
 
 #[cfg(test)]

@@ -74,6 +74,9 @@ pub struct ScanToMapParams {
     pub gate_min_m: f64,
     /// Weight of edge residuals relative to plane residuals.
     pub edge_weight: f64,
+    /// A point's correspondence is searched again only after it moved more than this since
+    /// its last search (m); 0 searches every iteration.
+    pub reuse_distance_m: f64,
     /// Points per parallel chunk (fixed, so results do not depend on the thread count).
     pub chunk_size: usize,
 }
@@ -95,6 +98,7 @@ impl Default for ScanToMapParams {
             gate_sigmas: 3.0,
             gate_min_m: 0.01,
             edge_weight: 1.0,
+            reuse_distance_m: 0.02,
             chunk_size: 512,
         }
     }
@@ -196,8 +200,9 @@ pub fn scan_to_map(
     let mut pose = *prediction;
     let mut max_d = params.max_corr_dist_start_m.max(params.max_corr_dist_end_m);
     let (mut iterations, mut gate, mut last) = (0, f64::INFINITY, None);
+    let mut caches = Caches::new(frame);
     while iterations < params.max_iterations {
-        let mut ne = linearize(frame, map, &pose, max_d, gate, params);
+        let mut ne = linearize(frame, map, &pose, max_d, gate, params, &mut caches);
         if ne.matches() < params.min_matches.max(6) {
             break;
         }
@@ -222,7 +227,7 @@ pub fn scan_to_map(
         gate,
         last,
     };
-    finish(frame, map, solve, scale, params)
+    finish(frame, map, solve, scale, params, &mut caches)
 }
 
 /// State at the end of the iterations; `last` is the converged iteration's linearization and
@@ -240,6 +245,7 @@ fn finish(
     solve: Solve,
     scale: f64,
     params: &ScanToMapParams,
+    caches: &mut Caches,
 ) -> ScanToMapResult {
     let Solve {
         pose,
@@ -249,7 +255,8 @@ fn finish(
     } = solve;
     let converged = last.is_some();
     let (ne, gate) = last.unwrap_or_else(|| {
-        let ne = linearize(frame, map, &pose, params.max_corr_dist_end_m, gate, params);
+        let end_d = params.max_corr_dist_end_m;
+        let ne = linearize(frame, map, &pose, end_d, gate, params, caches);
         (ne, gate)
     });
     let (_, min_eig, n_degenerate) = remapped_step(&ne, scale, params.degenerate_eigenvalue);
@@ -323,6 +330,36 @@ fn remapped_step(ne: &Normal, scale: f64, threshold: f64) -> (Vector6<f64>, f64,
     (step.component_mul(&s_inv), min_eig.max(0.0), degenerate)
 }
 
+/// The correspondence of one frame point, kept across iterations while the point moves less
+/// than `reuse_distance_m` from where it was searched (`None`: not searched yet).
+#[derive(Clone, Copy, Debug, Default)]
+struct Cached {
+    searched: Option<Search>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Search {
+    /// World position of the point when it was searched.
+    p_w: Vector3<f64>,
+    /// The match found there (`None`: none within the search distance of that time).
+    term: Option<Term>,
+}
+
+/// Per-point correspondence caches for the edges and planes of one frame.
+struct Caches {
+    edges: Vec<Cached>,
+    planes: Vec<Cached>,
+}
+
+impl Caches {
+    fn new(frame: &MergedFrame) -> Caches {
+        Caches {
+            edges: vec![Cached::default(); frame.edges.len()],
+            planes: vec![Cached::default(); frame.planes.len()],
+        }
+    }
+}
+
 /// Correspondences and normal equations at `pose`, in fixed chunks, summed in order.
 fn linearize(
     frame: &MergedFrame,
@@ -331,22 +368,27 @@ fn linearize(
     max_d: f64,
     gate: f64,
     params: &ScanToMapParams,
+    caches: &mut Caches,
 ) -> Normal {
     let chunk = params.chunk_size.max(1);
     let edge_parts: Vec<Normal> = frame
         .edges
         .par_chunks(chunk)
-        .map(|c| {
+        .zip(caches.edges.par_chunks_mut(chunk))
+        .map(|(c, cache)| {
             let term = |q: &Vector3<f64>, s: &mut Vec<Neighbour>| edge_term(map, q, max_d, s);
-            accumulate(c.iter().map(|p| p.xyz), pose, term, gate, params, true)
+            let pts = c.iter().map(|p| p.xyz);
+            accumulate(pts, cache, pose, max_d, term, gate, params, true)
         })
         .collect();
     let plane_parts: Vec<Normal> = frame
         .planes
         .par_chunks(chunk)
-        .map(|c| {
+        .zip(caches.planes.par_chunks_mut(chunk))
+        .map(|(c, cache)| {
             let term = |q: &Vector3<f64>, s: &mut Vec<Neighbour>| plane_term(map, q, max_d, s);
-            accumulate(c.iter().map(|p| p.xyz), pose, term, gate, params, false)
+            let pts = c.iter().map(|p| p.xyz);
+            accumulate(pts, cache, pose, max_d, term, gate, params, false)
         })
         .collect();
     edge_parts
@@ -356,10 +398,13 @@ fn linearize(
 }
 
 /// A residual in a common form: `r = A (p_w - c)` with `A` a projector (edge: `I - d d^T`,
-/// 3 rows used) or a normal (plane: `n^T`, as a 3x3 with one non-zero row).
+/// 3 rows used) or a normal (plane: `n^T`, as a 3x3 with one non-zero row). `reach_m` is the
+/// distance from the query to the farthest map neighbour used.
+#[derive(Clone, Copy, Debug)]
 struct Term {
     a: Matrix3<f64>,
     c: Vector3<f64>,
+    reach_m: f64,
 }
 
 fn edge_term(
@@ -373,6 +418,7 @@ fn edge_term(
     Some(Term {
         a: Matrix3::identity() - d * d.transpose(),
         c: m.point,
+        reach_m: m.reach_m,
     })
 }
 
@@ -385,12 +431,41 @@ fn plane_term(
     let m = map.plane_match(p_w, max_d, s)?;
     let mut a = Matrix3::zeros();
     a.set_row(0, &m.normal.transpose());
-    Some(Term { a, c: m.centroid })
+    Some(Term {
+        a,
+        c: m.centroid,
+        reach_m: m.reach_m,
+    })
 }
 
+/// The point's correspondence at `p_w`: the cached one while the point stayed within
+/// `reuse_distance_m` of where it was searched (the search distance only shrinks, so a cached
+/// miss stays a miss and a cached match is dropped once its neighbours are out of reach),
+/// otherwise a new search.
+fn lookup(
+    cache: &mut Cached,
+    p_w: &Vector3<f64>,
+    max_d: f64,
+    reuse_m: f64,
+    search: impl FnOnce() -> Option<Term>,
+) -> Option<Term> {
+    if let Some(s) = &cache.searched {
+        let moved = (p_w - s.p_w).norm();
+        if moved < reuse_m {
+            return s.term.filter(|t| t.reach_m + moved <= max_d);
+        }
+    }
+    let term = search();
+    cache.searched = Some(Search { p_w: *p_w, term });
+    term
+}
+
+#[allow(clippy::too_many_arguments)]
 fn accumulate(
     points: impl Iterator<Item = Vector3<f64>>,
+    cache: &mut [Cached],
     pose: &Pose,
+    max_d: f64,
     term: impl Fn(&Vector3<f64>, &mut Vec<Neighbour>) -> Option<Term>,
     gate: f64,
     params: &ScanToMapParams,
@@ -400,9 +475,12 @@ fn accumulate(
     let mut scratch = Vec::new();
     let rot = pose.rotation.to_rotation_matrix().into_inner();
     let base_w = if is_edge { params.edge_weight } else { 1.0 };
-    for p in points {
+    for (p, cached) in points.zip(cache.iter_mut()) {
         let p_w = pose.transform_point(&p.into()).coords;
-        let Some(t) = term(&p_w, &mut scratch) else {
+        let found = lookup(cached, &p_w, max_d, params.reuse_distance_m, || {
+            term(&p_w, &mut scratch)
+        });
+        let Some(t) = found else {
             continue;
         };
         let r = t.a * (p_w - t.c);

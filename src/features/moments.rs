@@ -1,0 +1,199 @@
+//! The sweep-wide 3D neighbourhood of the solid-state plane and corner tests, as point moments
+//! on voxel grids: one hash insert per point and a few lookups per test, instead of a kd-tree
+//! build and a k-nearest-neighbour search per candidate (which cost more than everything else in
+//! the front end together; `docs/benchmarks.md`, "Front end").
+//!
+//! Cells are `cell_m` wide up to 20 m range and twice as wide per range doubling beyond (a
+//! Livox's point spacing grows with range), one grid per range band; a point lives in the grid
+//! of its own band. For a query point:
+//! - the **plane neighbourhood** is the aligned 2x2x2 block of cells containing it (a cube of
+//!   `2 cell_m`, the point somewhere inside);
+//! - the **corner neighbourhood** is the 2x2x2 block *centred* on it (the point's cell and the
+//!   neighbour on the side of the point's half in each axis), so the point is at least half a
+//!   cell from the block's faces.
+//!
+//! Moments are sums in the sensor frame (`n`, `sum p`, `sum p p^T`); the scatter of a block is
+//! `E[p p^T] - E[p] E[p]^T`. Over at most 200 m of range the cancellation error of that form is
+//! far below the squared range noise.
+
+use super::channel::sym3_eigenvalues;
+use nalgebra::{Matrix3, Vector3};
+use rustc_hash::FxHashMap;
+
+/// Range below which cells are `cell_m`; each doubling beyond doubles the cell.
+const FIRST_BAND_M: f64 = 20.0;
+/// Bands: `cell_m` x 1, 2, 4, 8 (>= 160 m all go to the last one).
+const BANDS: usize = 4;
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Moments {
+    n: u32,
+    s1: Vector3<f64>,
+    s2: Matrix3<f64>,
+}
+
+impl Moments {
+    fn add_point(&mut self, p: &Vector3<f64>) {
+        self.n += 1;
+        self.s1 += p;
+        self.s2 += p * p.transpose();
+    }
+
+    fn add(&mut self, o: &Moments) {
+        self.n += o.n;
+        self.s1 += o.s1;
+        self.s2 += o.s2;
+    }
+}
+
+/// Voxel moments of one sweep (see the module docs).
+pub(crate) struct MomentGrid {
+    cell_m: f64,
+    bands: Vec<FxHashMap<[i32; 3], Moments>>,
+}
+
+fn band_of(range_m: f64) -> usize {
+    let mut band = 0;
+    let mut limit = FIRST_BAND_M;
+    while band + 1 < BANDS && range_m >= limit {
+        band += 1;
+        limit *= 2.0;
+    }
+    band
+}
+
+impl MomentGrid {
+    /// Builds the grids from sensor-frame points and their ranges.
+    pub(crate) fn new<'a>(
+        points: impl Iterator<Item = (&'a Vector3<f64>, f64)>,
+        cell_m: f64,
+    ) -> MomentGrid {
+        let mut grid = MomentGrid {
+            cell_m: cell_m.max(1e-3),
+            bands: vec![FxHashMap::default(); BANDS],
+        };
+        for (p, range) in points {
+            let band = band_of(range);
+            let key = grid.key(p, band);
+            if let Some(cells) = grid.bands.get_mut(band) {
+                cells.entry(key).or_default().add_point(p);
+            }
+        }
+        grid
+    }
+
+    fn leaf(&self, band: usize) -> f64 {
+        self.cell_m * (1u32 << band) as f64
+    }
+
+    fn key(&self, p: &Vector3<f64>, band: usize) -> [i32; 3] {
+        let leaf = self.leaf(band);
+        [p.x, p.y, p.z].map(|c| (c / leaf).floor() as i32)
+    }
+
+    /// Scatter eigenvalues (descending) of the plane neighbourhood of `p`, if it holds at least
+    /// `min_points` points.
+    pub(crate) fn plane_eigenvalues(
+        &self,
+        p: &Vector3<f64>,
+        range_m: f64,
+        min_points: u32,
+    ) -> Option<[f64; 3]> {
+        let band = band_of(range_m);
+        let k = self.key(p, band);
+        // the aligned 2x2x2 block: cells [2 floor(k/2), 2 floor(k/2) + 1] per axis
+        let base = k.map(|c| c.div_euclid(2) * 2);
+        self.block_eigenvalues(band, base, min_points)
+    }
+
+    /// Scatter eigenvalues (descending) of the corner neighbourhood of `p` (centred block).
+    pub(crate) fn corner_eigenvalues(
+        &self,
+        p: &Vector3<f64>,
+        range_m: f64,
+        min_points: u32,
+    ) -> Option<[f64; 3]> {
+        let band = band_of(range_m);
+        let leaf = self.leaf(band);
+        let k = self.key(p, band);
+        let coords = [p.x, p.y, p.z];
+        let mut base = k;
+        for ((b, &c), &ki) in base.iter_mut().zip(&coords).zip(&k) {
+            let frac = c / leaf - ki as f64;
+            if frac < 0.5 {
+                *b = ki - 1;
+            }
+        }
+        self.block_eigenvalues(band, base, min_points)
+    }
+
+    fn block_eigenvalues(&self, band: usize, base: [i32; 3], min_points: u32) -> Option<[f64; 3]> {
+        let cells = self.bands.get(band)?;
+        let mut m = Moments::default();
+        for dx in 0..2 {
+            for dy in 0..2 {
+                for dz in 0..2 {
+                    let key = [base[0] + dx, base[1] + dy, base[2] + dz];
+                    if let Some(c) = cells.get(&key) {
+                        m.add(c);
+                    }
+                }
+            }
+        }
+        if m.n < min_points.max(3) {
+            return None;
+        }
+        let n = f64::from(m.n);
+        let mean = m.s1 / n;
+        let cov = m.s2 / n - mean * mean.transpose();
+        Some(sym3_eigenvalues(&cov).map(|l| l.max(0.0)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid_points(f: impl Fn(f64, f64) -> Vector3<f64>) -> Vec<Vector3<f64>> {
+        let mut v = Vec::new();
+        for i in 0..60 {
+            for j in 0..60 {
+                v.push(f(i as f64 * 0.02, j as f64 * 0.02));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn a_plane_is_flat_and_a_corner_is_not() {
+        // wall x = 5 (y, z in [0, 1.2)); the eigenvalues of a plane: two spreads, no thickness
+        let wall = grid_points(|a, b| Vector3::new(5.0, a, b));
+        let g = MomentGrid::new(wall.iter().map(|p| (p, p.norm())), 0.25);
+        let q = Vector3::new(5.0, 0.6, 0.6);
+        let [l1, l2, l3] = g.plane_eigenvalues(&q, q.norm(), 8).unwrap();
+        assert!(l1 > 0.01 && l2 > 0.01 && l3 < 1e-9, "{l1} {l2} {l3}");
+        let [_, c2, c3] = g.corner_eigenvalues(&q, q.norm(), 8).unwrap();
+        assert!(c2 > 0.01 && c3 < 1e-9);
+        // add a perpendicular face y = 0.6 behind the query: the centred block sees both
+        let mut corner = wall.clone();
+        corner.extend(grid_points(|a, b| Vector3::new(5.0 + a, 0.6, b)));
+        let g = MomentGrid::new(corner.iter().map(|p| (p, p.norm())), 0.25);
+        let [_, c2, c3] = g.corner_eigenvalues(&q, q.norm(), 8).unwrap();
+        assert!(c3 > 0.05 * c2, "{c2} {c3}");
+        // far from the corner the wall is still flat
+        let far = Vector3::new(5.0, 0.05, 0.6);
+        let [_, f2, f3] = g.corner_eigenvalues(&far, far.norm(), 8).unwrap();
+        assert!(f3 < 1e-9 && f2 > 0.0);
+    }
+
+    #[test]
+    fn far_points_use_wider_cells_and_sparse_cells_give_none() {
+        assert_eq!(band_of(5.0), 0);
+        assert_eq!(band_of(25.0), 1);
+        assert_eq!(band_of(50.0), 2);
+        assert_eq!(band_of(1000.0), BANDS - 1);
+        let few = [Vector3::new(5.0, 0.1, 0.1), Vector3::new(5.0, 0.12, 0.1)];
+        let g = MomentGrid::new(few.iter().map(|p| (p, p.norm())), 0.25);
+        assert!(g.plane_eigenvalues(&few[0], 5.0, 8).is_none());
+    }
+}
