@@ -104,22 +104,42 @@ impl Prefix {
     }
 }
 
-/// Eigenvalues of a symmetric 3x3 matrix, descending (trigonometric closed form; absolute error
-/// about 1e-8 of the largest, far below the straightness thresholds).
-pub(crate) fn sym3_eigenvalues(a: &Matrix3<f64>) -> [f64; 3] {
-    let p1 = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
-    let q = a.trace() / 3.0;
-    let p2 = (a[(0, 0)] - q).powi(2) + (a[(1, 1)] - q).powi(2) + (a[(2, 2)] - q).powi(2) + 2.0 * p1;
-    if p2 <= 0.0 {
-        return [q, q, q];
+/// Eigenvalues of a symmetric positive semi-definite 3x3 matrix (a scatter matrix), descending.
+///
+/// The largest root of the characteristic polynomial `l^3 - a l^2 + b l - c` by Newton's method
+/// from the trace (an upper bound for a PSD matrix; from the right of the largest root of a
+/// cubic with real roots Newton converges monotonically), then the other two from the remaining
+/// quadratic. No trigonometry: this runs once or more per point of every sweep. Accurate to
+/// about 1e-9 of the largest eigenvalue (the determinant of a nearly straight run limits the
+/// two small ones), far below the straightness thresholds.
+pub(crate) fn sym3_eigenvalues(m: &Matrix3<f64>) -> [f64; 3] {
+    let a = m.trace();
+    let b = m[(0, 0)] * m[(1, 1)] + m[(0, 0)] * m[(2, 2)] + m[(1, 1)] * m[(2, 2)]
+        - m[(0, 1)] * m[(1, 0)]
+        - m[(0, 2)] * m[(2, 0)]
+        - m[(1, 2)] * m[(2, 1)];
+    let c = m.determinant();
+    if a <= 0.0 {
+        return [a.max(0.0), 0.0, 0.0];
     }
-    let p = (p2 / 6.0).sqrt();
-    let b = (a - Matrix3::identity() * q) / p;
-    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
-    let phi = r.acos() / 3.0;
-    let e1 = q + 2.0 * p * phi.cos();
-    let e3 = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
-    [e1, 3.0 * q - e1 - e3, e3]
+    let mut l = a;
+    for _ in 0..64 {
+        let p = ((l - a) * l + b) * l - c;
+        let dp = (3.0 * l - 2.0 * a) * l + b;
+        if dp <= 0.0 {
+            break;
+        }
+        let step = p / dp;
+        l -= step;
+        if step.abs() <= 1e-15 * a {
+            break;
+        }
+    }
+    let rest = a - l;
+    let prod = if l > 0.0 { c / l } else { 0.0 };
+    let disc = (rest * rest - 4.0 * prod).max(0.0).sqrt();
+    let l2 = 0.5 * (rest + disc);
+    [l, l2, rest - l2]
 }
 
 /// Largest two scatter eigenvalues of a run of points and its principal direction.
@@ -161,11 +181,15 @@ fn half_window(pts: &[ChannelPt], seg: &[usize], i: usize, cfg: &ChannelConfig) 
     let gap = |a: usize, b: usize| -> Option<f64> {
         (seg.get(a)? == seg.get(b)?).then_some((pts.get(a)?.p - pts.get(b)?.p).norm())
     };
-    let steps: Vec<f64> = [i.checked_sub(1).and_then(|j| gap(j, i)), gap(i, i + 1)]
+    let (mut sum, mut n) = (0.0, 0usize);
+    for d in [i.checked_sub(1).and_then(|j| gap(j, i)), gap(i, i + 1)]
         .into_iter()
         .flatten()
-        .collect();
-    let spacing = steps.iter().sum::<f64>() / steps.len().max(1) as f64;
+    {
+        sum += d;
+        n += 1;
+    }
+    let spacing = sum / n.max(1) as f64;
     let lo = cfg.min_half_window.max(2);
     if spacing <= 0.0 {
         return lo;
@@ -406,24 +430,32 @@ fn select_sector(
             })
         })
         .collect();
-    e.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
-    edges.extend(
-        e.into_iter()
-            .take(cfg.max_edges_per_sector)
-            .map(|(_, _, i, l)| (i, l)),
-    );
+    keep_best(&mut e, cfg.max_edges_per_sector, |a, b| {
+        a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2))
+    });
+    edges.extend(e.into_iter().map(|(_, _, i, l)| (i, l)));
     let mut p: Vec<(f64, usize)> = sector
         .iter()
         .enumerate()
         .filter(|(_, p)| p.label.is_none())
         .filter_map(|(j, p)| p.plane_score.map(|s| (s, lo + j)))
         .collect();
-    p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    planes.extend(
-        p.into_iter()
-            .take(cfg.max_planes_per_sector)
-            .map(|(_, i)| i),
-    );
+    keep_best(&mut p, cfg.max_planes_per_sector, |a, b| {
+        a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
+    });
+    planes.extend(p.into_iter().map(|(_, i)| i));
+}
+
+/// Keeps the `cap` smallest items under the total order `cmp` (in no particular order; the
+/// caller sorts the selection by index). A selection instead of a full sort: the order is total
+/// (ties broken by index), so the kept set is the same.
+fn keep_best<T>(v: &mut Vec<T>, cap: usize, cmp: impl Fn(&T, &T) -> std::cmp::Ordering) {
+    if cap == 0 {
+        v.clear();
+    } else if v.len() > cap {
+        v.select_nth_unstable_by(cap - 1, &cmp);
+        v.truncate(cap);
+    }
 }
 
 #[cfg(test)]
@@ -442,6 +474,30 @@ mod tests {
         let got = sym3_eigenvalues(&m);
         for (g, w) in got.iter().zip(&want) {
             assert!((g - w).abs() < 1e-12, "{got:?} vs {want:?}");
+        }
+        // scatter matrices of every shape (line, plane, blob, near-degenerate), PSD
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut unit = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for k in 0..2000 {
+            let scale = [1.0, 1e-2, 1e-4][k % 3];
+            let v =
+                Matrix3::from_fn(|i, j| unit() * if j == 0 { 1.0 } else { scale * (i + 1) as f64 });
+            let m = v * v.transpose();
+            let mut want: Vec<f64> = nalgebra::SymmetricEigen::new(m)
+                .eigenvalues
+                .iter()
+                .copied()
+                .collect();
+            want.sort_by(|a, b| b.total_cmp(a));
+            let got = sym3_eigenvalues(&m);
+            for (g, w) in got.iter().zip(&want) {
+                assert!((g - w).abs() < 1e-8 * want[0], "{m:?}: {got:?} vs {want:?}");
+            }
         }
         // a straight run: one eigenvalue, two (near) zeros
         let line = Vector3::new(1.0, 2.0, 3.0);
