@@ -138,27 +138,25 @@ impl Synchronizer {
             );
             return;
         };
-        let mut max_t: Option<Stamp> = None;
-        let mut min_t: Option<Stamp> = None;
-        let mut kept = Vec::with_capacity(scan.points.len());
+        let mut kept = scan.points;
         let mut late = 0u64;
-        for mut p in scan.points {
+        let last_end = self.last_end;
+        kept.retain_mut(|p| {
             if !p.xyz.iter().all(|v| v.is_finite()) {
-                continue;
+                return false;
             }
             p.t = Stamp(p.t.0.saturating_add(offset));
-            if self.last_end.is_some_and(|e| p.t < e) {
-                late += 1;
-                continue;
-            }
-            max_t = Some(max_t.map_or(p.t, |m| m.max(p.t)));
-            min_t = Some(min_t.map_or(p.t, |m| m.min(p.t)));
-            kept.push(p);
-        }
+            let is_late = last_end.is_some_and(|e| p.t < e);
+            late += u64::from(is_late);
+            !is_late
+        });
         if late > 0 {
             self.report_late(idx, late, scan.header_stamp, reporter);
         }
-        let (Some(lo), Some(hi)) = (min_t, max_t) else {
+        let span = kept.iter().fold(None, |acc: Option<(Stamp, Stamp)>, p| {
+            Some(acc.map_or((p.t, p.t), |(lo, hi)| (lo.min(p.t), hi.max(p.t))))
+        });
+        let Some((lo, hi)) = span else {
             return;
         };
         self.first_time = Some(self.first_time.map_or(lo, |f| f.min(lo)));
@@ -167,7 +165,11 @@ impl Synchronizer {
             self.add_primary_end(hi);
         }
         if let Some(queue) = self.pending.get_mut(idx) {
-            queue.extend(kept);
+            if queue.is_empty() {
+                *queue = kept;
+            } else {
+                queue.extend_from_slice(&kept);
+            }
         }
     }
 
