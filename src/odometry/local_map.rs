@@ -148,12 +148,21 @@ impl LocalMap {
                 .copied()
                 .collect()
         };
-        let edges = voxel_downsample(&gather(|k| &k.edges), self.params.edge_leaf_m, |p| *p);
-        let planes = voxel_downsample(&gather(|k| &k.planes), self.params.plane_leaf_m, |p| *p);
-        self.edges = edges.iter().map(|p| [p.x, p.y, p.z]).collect();
-        self.planes = planes.iter().map(|p| [p.x, p.y, p.z]).collect();
-        self.edge_index = KnnIndex::new(&self.edges);
-        self.plane_index = KnnIndex::new(&self.planes);
+        let build = |pick: fn(&MapKeyframe) -> &Vec<Vector3<f64>>, leaf_m: f64| {
+            let kept = voxel_downsample(&gather(pick), leaf_m, |p| *p);
+            let pts: Vec<[f64; 3]> = kept.iter().map(|p| [p.x, p.y, p.z]).collect();
+            let index = KnnIndex::new(&pts);
+            (pts, index)
+        };
+        // The two clouds are independent: built side by side (each result is the same as alone).
+        let ((edges, edge_index), (planes, plane_index)) = rayon::join(
+            || build(|k| &k.edges, self.params.edge_leaf_m),
+            || build(|k| &k.planes, self.params.plane_leaf_m),
+        );
+        self.edges = edges;
+        self.planes = planes;
+        self.edge_index = edge_index;
+        self.plane_index = plane_index;
     }
 
     pub fn num_keyframes(&self) -> usize {
