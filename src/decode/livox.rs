@@ -32,8 +32,15 @@ pub fn decode(mut r: WireReader<'_>, sensor: SensorId) -> DecodeResult<DecodedSc
         .map_err(|_| DecodeError::msg(format!("timebase {timebase} ns overflows")))?;
     let mut points = Vec::with_capacity(n);
     let mut skipped = 0;
+    let big_endian = r.big_endian();
     for _ in 0..n {
-        let p = custom_point(&mut r, base)?;
+        // offset_time is the record's first field: CDR aligns each record to 4 bytes.
+        r.align(4);
+        let rec = r.bytes(CUSTOM_POINT_BYTES, "points")?;
+        let Some(rec) = rec.first_chunk::<CUSTOM_POINT_BYTES>() else {
+            continue;
+        };
+        let p = custom_point(rec, big_endian, base);
         if p.xyz.iter().all(|v| v.is_finite()) {
             points.push(p);
         } else {
@@ -51,18 +58,31 @@ pub fn decode(mut r: WireReader<'_>, sensor: SensorId) -> DecodeResult<DecodedSc
     })
 }
 
-fn custom_point(r: &mut WireReader<'_>, base: i64) -> DecodeResult<LidarPoint> {
-    let off = r.u32("points.offset_time")?;
-    let xyz = [r.f32("points.x")?, r.f32("points.y")?, r.f32("points.z")?];
-    let reflectivity = r.u8("points.reflectivity")?;
-    let _tag = r.u8("points.tag")?;
-    let line = r.u8("points.line")?;
-    Ok(LidarPoint {
+/// Bytes of one `livox_ros_driver/CustomPoint` without padding: offset_time u32, x y z f32,
+/// reflectivity, tag, line u8.
+const CUSTOM_POINT_BYTES: usize = 19;
+
+/// One CustomPoint from its 19 bytes (the fields in order, no padding inside the record).
+fn custom_point(rec: &[u8; CUSTOM_POINT_BYTES], big_endian: bool, base: i64) -> LidarPoint {
+    let word = |o: usize| -> [u8; 4] {
+        let mut w = [0u8; 4];
+        if let Some(s) = rec.get(o..o + 4) {
+            w.copy_from_slice(s);
+        }
+        if big_endian {
+            w.reverse();
+        }
+        w
+    };
+    let off = u32::from_le_bytes(word(0));
+    let xyz = [4, 8, 12].map(|o| f32::from_le_bytes(word(o)));
+    let [.., reflectivity, _tag, line] = *rec;
+    LidarPoint {
         xyz,
         intensity: f32::from(reflectivity),
         t: Stamp(base + i64::from(off)),
         ring: u16::from(line),
-    })
+    }
 }
 
 /// Bytes per CustomPoint in this flavour (for benchmarks and documentation).

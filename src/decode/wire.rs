@@ -130,6 +130,11 @@ impl<'a> WireReader<'a> {
         self.pos
     }
 
+    /// Multi-byte values are big-endian (big-endian CDR).
+    pub fn big_endian(&self) -> bool {
+        self.big_endian
+    }
+
     pub fn remaining(&self) -> usize {
         self.buf.len().saturating_sub(self.pos)
     }
