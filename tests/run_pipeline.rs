@@ -40,7 +40,7 @@ fn fingerprint(out: &RunOutput) -> String {
     for (t, p) in &out.trajectory {
         s.push_str(&mmslam::output::tum::format_line(*t, p));
     }
-    let map = out.map.render();
+    let map = out.map.render(None).unwrap();
     for (p, i, t, id) in map.iter() {
         s.push_str(&format!("{:?} {i:?} {t} {id}\n", p));
     }
@@ -269,7 +269,7 @@ fn nan_and_absurd_points_and_time_going_backwards_are_survived() {
         "{} sweeps",
         out.trajectory.len()
     );
-    let map = out.map.render();
+    let map = out.map.render(None).unwrap();
     assert!(
         map.positions
             .iter()

@@ -10,6 +10,7 @@
 
 use super::LoopParams;
 use super::pose_graph::PoseGraph;
+use crate::error::Result;
 use crate::geom::Pose;
 use crate::geom::pose::quat_xyzw;
 use crate::registration::kdtree::KdTree;
@@ -53,6 +54,19 @@ pub struct LoopRecord {
     pub candidate_from_query_quat_xyzw: [f64; 4],
 }
 
+/// Where verification gets the body-frame clouds of earlier keyframes (by keyframe index):
+/// [`super::SpilledClouds`] in a run, a slice of clouds in tests.
+pub trait KeyframeClouds {
+    /// The cloud of keyframe `k`, `None` when there is none.
+    fn cloud(&self, k: usize) -> Result<Option<Vec<Vector3<f64>>>>;
+}
+
+impl KeyframeClouds for [Vec<Vector3<f64>>] {
+    fn cloud(&self, k: usize) -> Result<Option<Vec<Vector3<f64>>>> {
+        Ok(self.get(k).cloned())
+    }
+}
+
 /// A candidate found by the radius search.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Candidate {
@@ -81,28 +95,28 @@ pub fn find_candidate(graph: &PoseGraph, query: usize, p: &LoopParams) -> Option
 
 /// The candidate's neighbours (not newer than `newest`) in the candidate's body frame,
 /// voxel-downsampled.
-fn submap(
+fn submap<C: KeyframeClouds + ?Sized>(
     graph: &PoseGraph,
-    clouds: &[Vec<Vector3<f64>>],
+    clouds: &C,
     candidate: usize,
     newest: usize,
     p: &LoopParams,
-) -> Vec<Vector3<f64>> {
+) -> Result<Vec<Vector3<f64>>> {
     let lo = candidate.saturating_sub(p.submap_half_width);
     let hi = (candidate + p.submap_half_width).min(newest);
     let Some(c) = graph.nodes.get(candidate) else {
-        return Vec::new();
+        return Ok(Vec::new());
     };
     let c_inv = c.estimate.inverse();
     let mut pts = Vec::new();
     for j in lo..=hi {
-        let (Some(n), Some(cloud)) = (graph.nodes.get(j), clouds.get(j)) else {
+        let (Some(n), Some(cloud)) = (graph.nodes.get(j), clouds.cloud(j)?) else {
             continue;
         };
         let c_from_j = c_inv * n.estimate;
         pts.extend(cloud.iter().map(|v| (c_from_j * Point3::from(*v)).coords));
     }
-    voxel::downsample(&pts, p.voxel_m)
+    Ok(voxel::downsample(&pts, p.voxel_m))
 }
 
 /// Overlap fraction and RMSE of the query points within `overlap_distance_m` of the target.
@@ -162,26 +176,25 @@ fn rejection(r: &LoopRecord, converged: bool, p: &LoopParams) -> Option<String> 
     None
 }
 
-/// Verifies `candidate` for keyframe `query`; the record says whether it holds and why not.
-pub fn verify(
+/// Verifies `candidate` for keyframe `query` (whose body-frame cloud is `source`; the clouds of
+/// earlier keyframes come from `clouds`); the record says whether it holds and why not. Fails
+/// only when a stored cloud cannot be read.
+pub fn verify<C: KeyframeClouds + ?Sized>(
     graph: &PoseGraph,
-    clouds: &[Vec<Vector3<f64>>],
+    clouds: &C,
+    source: &[Vector3<f64>],
     query: usize,
     c: &Candidate,
     p: &LoopParams,
-) -> LoopRecord {
+) -> Result<LoopRecord> {
     let mut rec = empty_record(graph, query, c);
-    let (Some(qn), Some(cn), Some(source)) = (
-        graph.nodes.get(query),
-        graph.nodes.get(c.index),
-        clouds.get(query),
-    ) else {
+    let (Some(qn), Some(cn)) = (graph.nodes.get(query), graph.nodes.get(c.index)) else {
         rec.reason = Some("missing keyframe".into());
-        return rec;
+        return Ok(rec);
     };
     let guess = cn.estimate.inverse() * qn.estimate;
     let newest = query.saturating_sub(1);
-    let target = submap(graph, clouds, c.index, newest, p);
+    let target = submap(graph, clouds, c.index, newest, p)?;
     let result = match p.method {
         LoopRegistration::Gicp => gicp::align(&target, source, &guess, &p.registration),
         LoopRegistration::PointToPlane => {
@@ -192,7 +205,7 @@ pub fn verify(
         Ok(r) => r,
         Err(e) => {
             rec.reason = Some(format!("registration failed: {e}"));
-            return rec;
+            return Ok(rec);
         }
     };
     let m = r.target_from_source;
@@ -210,23 +223,24 @@ pub fn verify(
     rec.correction_rad = corr.rotation.angle();
     rec.candidate_from_query_xyz = m.translation.vector.into();
     rec.candidate_from_query_quat_xyzw = quat_xyzw(&m);
-    rec.reason =
-        rejection(&rec, r.converged, p).or_else(|| disagreement(clouds, c.index, source, &m, p));
+    rec.reason = match rejection(&rec, r.converged, p) {
+        Some(reason) => Some(reason),
+        None => disagreement(clouds.cloud(c.index)?.as_deref(), source, &m, p),
+    };
     rec.accepted = rec.reason.is_none();
-    rec
+    Ok(rec)
 }
 
 /// Cross-check against the candidate keyframe alone: a submap whose keyframes are mutually
 /// inconsistent (e.g. odometry that slid during a static start) is blurred and pulls the
 /// registration off; the single keyframe's own cloud is not. `None` when both agree.
 fn disagreement(
-    clouds: &[Vec<Vector3<f64>>],
-    candidate: usize,
+    candidate_cloud: Option<&[Vector3<f64>]>,
     source: &[Vector3<f64>],
     submap_result: &Pose,
     p: &LoopParams,
 ) -> Option<String> {
-    let target = clouds.get(candidate)?;
+    let target = candidate_cloud?;
     let single = match p.method {
         LoopRegistration::Gicp => gicp::align(target, source, submap_result, &p.registration),
         LoopRegistration::PointToPlane => {

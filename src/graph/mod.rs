@@ -18,12 +18,13 @@ use crate::calib::Rig;
 use crate::error::Result;
 use crate::geom::Pose;
 use crate::geom::pose::interpolate;
+use crate::io::spill::{SpillFile, codec};
 use crate::registration::gicp::{GicpParams, Stage};
 use crate::registration::voxel;
 use crate::solver::{LmParams, Loss, SolveReport};
 use crate::sync::Sweep;
 use crate::time::Stamp;
-use loops::{LoopRecord, LoopRegistration};
+use loops::{KeyframeClouds, LoopRecord, LoopRegistration};
 use nalgebra::{Point3, Vector3};
 use pose_graph::{Edge, PoseGraph, diagonal_sqrt_info};
 use serde::{Deserialize, Serialize};
@@ -148,13 +149,52 @@ pub struct LoopReport {
     pub last_solve: Option<SolveReport>,
 }
 
+/// Keyframe clouds for loop verification, spilled to an anonymous temporary file (they grow
+/// with the recording; a verification reads back only the candidate's submap). Exact: f64
+/// coordinates are stored bit for bit.
+#[derive(Debug, Default)]
+pub struct SpilledClouds {
+    file: SpillFile,
+}
+
+impl SpilledClouds {
+    /// Appends the cloud of the next keyframe.
+    pub fn push(&mut self, cloud: &[Vector3<f64>]) -> Result<()> {
+        let mut rec = Vec::with_capacity(cloud.len() * 24);
+        for v in cloud {
+            for x in v.iter() {
+                codec::put_f64(&mut rec, *x);
+            }
+        }
+        self.file.push(&rec).map(|_| ())
+    }
+}
+
+impl KeyframeClouds for SpilledClouds {
+    fn cloud(&self, k: usize) -> Result<Option<Vec<Vector3<f64>>>> {
+        if k >= self.file.len() {
+            return Ok(None);
+        }
+        let mut buf = Vec::new();
+        self.file.read_into(k, &mut buf)?;
+        Ok(Some(
+            buf.chunks_exact(24)
+                .map(|b| {
+                    let mut r = codec::Reader::new(b);
+                    Vector3::new(r.f64(), r.f64(), r.f64())
+                })
+                .collect(),
+        ))
+    }
+}
+
 /// The loop-closure state of a run.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct LoopClosure {
     params: LoopParams,
     graph_params: GraphParams,
     graph: PoseGraph,
-    clouds: Vec<Vec<Vector3<f64>>>,
+    clouds: SpilledClouds,
     next_query: usize,
     report: LoopReport,
 }
@@ -165,7 +205,7 @@ impl LoopClosure {
             params: params.clone(),
             graph_params: graph_params.clone(),
             graph: PoseGraph::default(),
-            clouds: Vec::new(),
+            clouds: SpilledClouds::default(),
             next_query: 0,
             report: LoopReport::default(),
         }
@@ -203,7 +243,6 @@ impl LoopClosure {
         cloud: Vec<Vector3<f64>>,
     ) -> Result<Option<LoopRecord>> {
         let (k, inc) = self.graph.add_node(stamp, odometry);
-        self.clouds.push(cloud);
         if let Some(inc) = inc {
             self.graph.odometry_edges.push(Edge {
                 from: k - 1,
@@ -215,13 +254,26 @@ impl LoopClosure {
                 ),
             });
         }
-        if k < self.next_query {
-            return Ok(None);
-        }
-        let Some(c) = loops::find_candidate(&self.graph, k, &self.params) else {
+        let candidate = if k < self.next_query {
+            None
+        } else {
+            loops::find_candidate(&self.graph, k, &self.params)
+        };
+        let rec = match candidate {
+            Some(c) => Some(loops::verify(
+                &self.graph,
+                &self.clouds,
+                &cloud,
+                k,
+                &c,
+                &self.params,
+            )?),
+            None => None,
+        };
+        self.clouds.push(&cloud)?;
+        let Some(rec) = rec else {
             return Ok(None);
         };
-        let rec = loops::verify(&self.graph, &self.clouds, k, &c, &self.params);
         self.report.candidates += 1;
         if rec.accepted {
             self.close(&rec)?;

@@ -166,7 +166,7 @@ fn verification_accepts_true_loop_and_rejects_wrong_place() {
     };
     // Only the candidate itself in the submap (node 1 is newer than the query's predecessor? no:
     // newest = 1, so nodes 0..=1 form it; both are consistent with the truth).
-    let rec = verify(&g, &clouds, 2, &c, &p);
+    let rec = verify(&g, &clouds[..], &clouds[2], 2, &c, &p).unwrap();
     assert!(rec.accepted, "{rec:?}");
     let m = loops::measured(&rec);
     let err = (truth[0].inverse() * truth[2]).inverse() * m;
@@ -178,7 +178,7 @@ fn verification_accepts_true_loop_and_rejects_wrong_place() {
         .map(|w| Vector3::new(-w.y * 1.3 + 3.0, w.x * 0.7, w.z))
         .collect();
     clouds[2] = voxel::downsample(&body_cloud(&other, &truth[2]), p.voxel_m);
-    let bad = verify(&g, &clouds, 2, &c, &p);
+    let bad = verify(&g, &clouds[..], &clouds[2], 2, &c, &p).unwrap();
     assert!(!bad.accepted, "{bad:?}");
     assert!(bad.reason.is_some());
 }

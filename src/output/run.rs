@@ -1,7 +1,9 @@
 //! Writes everything `mmslam run` produces into the output directory: `trajectory.tum`,
-//! `map.ply`, `map.laz` and `run.json` (effective config and rig, mmslam version, input digest,
-//! per-sweep facts, warnings, and — unless disabled — wall-clock timings). Each file is written
-//! atomically; nothing is written when the run failed.
+//! `map.ply`, `map.laz`, with `[map] per_sensor` also `map_<lidar>.ply` / `.laz` per LiDAR, and
+//! `run.json` (effective config and rig, mmslam version, input digest, per-sweep facts,
+//! warnings, and — unless disabled — wall-clock timings). Each file is written atomically;
+//! nothing is written when the run failed. Maps are rendered one at a time from the spilled
+//! keyframe clouds, so only one rendered map is in memory.
 
 use crate::bag::MessageSource;
 use crate::config::Config;
@@ -29,13 +31,24 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let traj = dir.join("trajectory.tum");
     super::tum::write(&traj, &output.trajectory)?;
-    let cloud = output.map.render();
-    let ply = dir.join("map.ply");
-    super::ply::write(&ply, &cloud)?;
-    let laz = dir.join("map.laz");
-    super::las::write(&laz, &cloud)?;
+    let mut written = vec![traj];
+    let mut per_sensor = Vec::new();
+    if output.map.params().per_sensor {
+        for lidar in &output.rig.lidars {
+            let cloud = output.map.render(Some(lidar.id.0))?;
+            let stem = format!("map_{}", file_safe(&lidar.name));
+            written.extend(write_map(dir, &stem, &cloud)?);
+            per_sensor.push(json!({"sensor": lidar.name, "id": lidar.id.0, "file_stem": stem,
+                                   "points": cloud.len()}));
+        }
+    }
+    let cloud = output.map.render(None)?;
+    written.extend(write_map(dir, "map", &cloud)?);
     let report = dir.join("run.json");
     let mut doc = run_json(output, ctx, cloud.len())?;
+    if output.map.params().per_sensor {
+        doc["per_sensor_maps"] = serde_json::Value::Array(per_sensor);
+    }
     let positions: Vec<nalgebra::Vector3<f64>> = cloud
         .positions
         .iter()
@@ -54,7 +67,30 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
         message: e.to_string(),
     })?;
     super::atomic::write_bytes(&report, format!("{text}\n").as_bytes())?;
-    Ok(vec![traj, ply, laz, report])
+    written.push(report);
+    Ok(written)
+}
+
+/// Writes `<stem>.ply` and `<stem>.laz`; returns both paths.
+fn write_map(dir: &Path, stem: &str, cloud: &super::MapCloud) -> Result<Vec<PathBuf>> {
+    let ply = dir.join(format!("{stem}.ply"));
+    super::ply::write(&ply, cloud)?;
+    let laz = dir.join(format!("{stem}.laz"));
+    super::las::write(&laz, cloud)?;
+    Ok(vec![ply, laz])
+}
+
+/// A rig name as a file-name part: ASCII letters, digits, `-` and `_` kept, others `_`.
+fn file_safe(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
 }
 
 fn run_json(

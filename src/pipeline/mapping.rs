@@ -2,9 +2,16 @@
 //! voxel grid) so the map can be re-rendered from optimized keyframe poses (after loop closure).
 //! Rendering transforms every keyframe cloud into the world and keeps one point per map voxel
 //! (the first in keyframe order), so the output is deterministic.
+//!
+//! The keyframe clouds grow with the recording, so they are not kept in RAM: each is appended to
+//! an anonymous temporary file ([`SpillFile`]) and read back, one keyframe at a time and in
+//! keyframe order, while rendering. Memory is then the keyframe poses plus the map being
+//! rendered (points and its voxel set), not the recording's points.
 
 use crate::calib::Rig;
+use crate::error::Result;
 use crate::geom::Pose;
+use crate::io::spill::{SpillFile, codec};
 use crate::output::MapCloud;
 use crate::sync::Sweep;
 use crate::time::Stamp;
@@ -22,6 +29,8 @@ pub struct MapParams {
     pub max_range_m: f64,
     /// Points closer than this to their LiDAR are left out of the map (m; the platform itself).
     pub min_range_m: f64,
+    /// Also write one map per LiDAR (`map_<sensor>.ply` / `.laz`), each voxelized on its own.
+    pub per_sensor: bool,
 }
 
 impl Default for MapParams {
@@ -30,6 +39,7 @@ impl Default for MapParams {
             voxel_m: 0.05,
             max_range_m: 60.0,
             min_range_m: 1.0,
+            per_sensor: false,
         }
     }
 }
@@ -43,17 +53,37 @@ struct KeyPoint {
     sensor: u8,
 }
 
-#[derive(Clone, Debug)]
-struct KeyframeCloud {
-    world_from_body: Pose,
-    points: Vec<KeyPoint>,
+/// Bytes of one [`KeyPoint`] in the spill file.
+const KEYPOINT_LEN: usize = 3 * 4 + 4 + 8 + 1;
+
+impl KeyPoint {
+    fn encode(&self, out: &mut Vec<u8>) {
+        for v in self.xyz {
+            codec::put_f32(out, v);
+        }
+        codec::put_f32(out, self.intensity);
+        codec::put_i64(out, self.t.0);
+        out.push(self.sensor);
+    }
+
+    fn decode(r: &mut codec::Reader<'_>) -> KeyPoint {
+        let xyz = [r.f32(), r.f32(), r.f32()];
+        KeyPoint {
+            xyz,
+            intensity: r.f32(),
+            t: Stamp(r.i64()),
+            sensor: r.u8(),
+        }
+    }
 }
 
-/// Keyframe clouds, re-renderable from new poses.
-#[derive(Clone, Debug, Default)]
+/// Keyframe clouds (spilled to a temporary file), re-renderable from new poses.
+#[derive(Debug, Default)]
 pub struct GlobalMap {
     params: MapParams,
-    keyframes: Vec<KeyframeCloud>,
+    /// Pose of keyframe k; its cloud is record k of `clouds`.
+    world_from_body: Vec<Pose>,
+    clouds: SpillFile,
 }
 
 fn voxel_of(p: &[f64; 3], voxel_m: f64) -> [i64; 3] {
@@ -68,18 +98,29 @@ impl GlobalMap {
     pub fn new(params: &MapParams) -> GlobalMap {
         GlobalMap {
             params: params.clone(),
-            keyframes: Vec::new(),
+            world_from_body: Vec::new(),
+            clouds: SpillFile::new(),
         }
     }
 
+    pub fn params(&self) -> &MapParams {
+        &self.params
+    }
+
     pub fn num_keyframes(&self) -> usize {
-        self.keyframes.len()
+        self.world_from_body.len()
+    }
+
+    /// Bytes of keyframe clouds held in the temporary file.
+    pub fn spilled_bytes(&self) -> u64 {
+        self.clouds.bytes()
     }
 
     /// Adds a keyframe from a deskewed sweep (points in each LiDAR's frame at the sweep end).
-    pub fn add_keyframe(&mut self, sweep: &Sweep, rig: &Rig, world_from_body: &Pose) {
+    /// Fails only when the temporary file cannot be written.
+    pub fn add_keyframe(&mut self, sweep: &Sweep, rig: &Rig, world_from_body: &Pose) -> Result<()> {
         let mut seen = FxHashSet::default();
-        let mut points = Vec::new();
+        let mut record = Vec::new();
         let (r_min, r_max) = (self.params.min_range_m, self.params.max_range_m);
         for sp in &sweep.lidars {
             let Some(lidar) = rig.lidar(sp.sensor) else {
@@ -94,42 +135,49 @@ impl GlobalMap {
                 let b = lidar.body_from_lidar * l;
                 let b = [b.x, b.y, b.z];
                 if seen.insert(voxel_of(&b, self.params.voxel_m)) {
-                    points.push(KeyPoint {
+                    KeyPoint {
                         xyz: [b[0] as f32, b[1] as f32, b[2] as f32],
                         intensity: p.intensity,
                         t: p.t,
                         sensor: sp.sensor.0,
-                    });
+                    }
+                    .encode(&mut record);
                 }
             }
         }
-        self.keyframes.push(KeyframeCloud {
-            world_from_body: *world_from_body,
-            points,
-        });
+        self.clouds.push(&record)?;
+        self.world_from_body.push(*world_from_body);
+        Ok(())
     }
 
     /// Replaces keyframe poses (e.g. after pose-graph optimization), in keyframe order.
     pub fn set_poses(&mut self, poses: &[Pose]) {
-        for (k, p) in self.keyframes.iter_mut().zip(poses) {
-            k.world_from_body = *p;
+        for (k, p) in self.world_from_body.iter_mut().zip(poses) {
+            *k = *p;
         }
     }
 
-    /// The world-frame map, one point per voxel.
-    pub fn render(&self) -> MapCloud {
+    /// The world-frame map, one point per voxel: of all LiDARs (`sensor` `None`) or of one
+    /// (`Some(SensorId.0)`, voxelized on its own). Reads the keyframe clouds back in order.
+    pub fn render(&self, sensor: Option<u8>) -> Result<MapCloud> {
         let mut seen = FxHashSet::default();
         let mut cloud = MapCloud::default();
-        for k in &self.keyframes {
-            for p in &k.points {
+        let mut buf = Vec::new();
+        for (k, world_from_body) in self.world_from_body.iter().enumerate() {
+            self.clouds.read_into(k, &mut buf)?;
+            for rec in buf.chunks_exact(KEYPOINT_LEN) {
+                let p = KeyPoint::decode(&mut codec::Reader::new(rec));
+                if sensor.is_some_and(|s| s != p.sensor) {
+                    continue;
+                }
                 let b = Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
-                let w = k.world_from_body * b;
+                let w = world_from_body * b;
                 let w = [w.x, w.y, w.z];
                 if seen.insert(voxel_of(&w, self.params.voxel_m)) {
                     cloud.push(w, p.intensity, p.t, p.sensor);
                 }
             }
         }
-        cloud
+        Ok(cloud)
     }
 }

@@ -249,7 +249,7 @@ impl<'a> Pipeline<'a> {
             window = self.refine_keyframe(sweep, frame, est)?;
             self.local_map.insert(&est.world_from_body, frame);
             self.map
-                .add_keyframe(sweep, &self.rig, &est.world_from_body);
+                .add_keyframe(sweep, &self.rig, &est.world_from_body)?;
         }
         Ok((keyframe, window))
     }
