@@ -3,8 +3,10 @@
 #   bash scripts/gen_scenarios.sh [OUT] [--ci] [--plots]
 #     default OUT: data/sim (full scenarios: office, corridor, hall, street; ~7-9 min on 2 cores)
 #     --ci       : OUT defaults to data/sim-ci; short/light variants <scen>_short used by the
-#                  accuracy tests (static start + a fraction of the motion, 25 % points) plus
-#                  tiny_voff (tiny scene, 23 ms velodyne clock offset, also /livox/points) (~1-2 min)
+#                  accuracy tests (static start + a fraction of the motion, 25 % points),
+#                  tiny_voff (tiny scene, 23 ms velodyne clock offset, also /livox/points) and
+#                  street_loop (the whole street block at 2x speed, 10 % points: it returns to
+#                  its start, for tests/loops_sim.rs) (~2-3 min)
 #     --plots    : also write docs/img/<scenario>.png (top views, full scenarios only)
 # Needs the simulator venv (.venv, see scripts/requirements.txt) or PYTHON=...
 set -euo pipefail
@@ -39,6 +41,8 @@ if [ "$CI" = 1 ]; then
   run street_short   --scenario street   --name street_short   --out "$OUT" --duration-scale 0.2  --points-scale 0.25
   run tiny_voff      --scenario tiny     --name tiny_voff      --out "$OUT" --velodyne-clock-offset-s 0.023 \
       --points-scale 0.1 --formats ros1,ros2,mcap --livox-pointcloud2
+  run street_loop    --scenario street   --name street_loop    --out "$OUT" --speed-scale 2 \
+      --points-scale 0.1 --formats ros1
   echo "TIMING total $(( $(date +%s) - T0 )) s" | tee -a "$OUT/timings.txt"
 else
   OUT=${OUT:-data/sim}

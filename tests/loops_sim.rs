@@ -2,10 +2,13 @@
 //! match the ground truth (relative pose error < 10 cm / 1 degree), and loop closure must bring
 //! the ATE to at most half of the `--no-loops` run or to at most 2 cm.
 //!
-//! Data: full-length scenarios (the `--ci` short variants do not return to their start), e.g.
-//! `simulate.py --scenario street --out data/sim-loops --points-scale 0.25 --formats ros1`;
-//! looked up in `$MMSLAM_SIM_LOOPS/<scenario>/` or `data/sim-loops/<scenario>/`; skipped with a
-//! notice when absent. Each scenario runs the pipeline twice (about 2-4 min in release).
+//! - CI: `street_loop` of the `--ci` set (`bash scripts/gen_scenarios.sh --ci`: the full 200 m
+//!   street block at 2x speed and 10 % points, which returns to its start), in
+//!   `$MMSLAM_SIM_CI/street_loop/` or `data/sim-ci/street_loop/`. Skipped only when the CI set was
+//!   not generated at all; a generated set without `street_loop` fails.
+//! - Full scenarios (`bash scripts/gen_scenarios.sh`, `$MMSLAM_SIM_FULL/<name>/` or
+//!   `data/sim/<name>/`): street and hall, `#[ignore]`d because each runs the full pipeline
+//!   twice (minutes): `cargo test --release --test loops_sim -- --ignored`.
 
 #![allow(clippy::unwrap_used)] // tests may unwrap (style.md)
 
@@ -23,23 +26,23 @@ use mmslam::pipeline::{RunOptions, RunOutput, run};
 use mmslam::report::Reporter;
 use std::path::PathBuf;
 
-fn scenario_dir(name: &str) -> Option<PathBuf> {
-    let roots = [
-        std::env::var("MMSLAM_SIM_LOOPS").ok().map(PathBuf::from),
-        Some(common::repo_dir().join("data/sim-loops")),
-    ];
-    let dir = roots
-        .into_iter()
-        .flatten()
-        .map(|r| r.join(name))
-        .find(|d| d.join(format!("{name}.bag")).exists() && d.join("gt.tum").exists());
-    if dir.is_none() {
-        eprintln!("skipping: no full-length simulator scenario `{name}` (see tests/loops_sim.rs)");
+/// `<$env or data/<default>>/<name>/` when it holds the bag and its ground truth.
+fn scenario_dir(env: &str, default: &str, name: &str) -> Option<PathBuf> {
+    let root = std::env::var(env)
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| common::repo_dir().join("data").join(default));
+    let dir = root.join(name);
+    let found = dir.join(format!("{name}.bag")).is_file() && dir.join("gt.tum").is_file();
+    if !found {
+        eprintln!(
+            "notice: no simulator scenario {} (see tests/loops_sim.rs)",
+            dir.display()
+        );
     }
-    dir
+    found.then_some(dir)
 }
 
-fn run_scenario(dir: &std::path::Path, name: &str, no_loops: bool) -> RunOutput {
+fn run_scenario(dir: &std::path::Path, name: &str, config: &Config, no_loops: bool) -> RunOutput {
     let rig = Rig::load(&dir.join("rig.toml")).unwrap();
     let mut rep = Reporter::new();
     let bag = dir.join(format!("{name}.bag"));
@@ -48,7 +51,7 @@ fn run_scenario(dir: &std::path::Path, name: &str, no_loops: bool) -> RunOutput 
         no_loops,
         ..RunOptions::default()
     };
-    run(&stream, &Config::default(), &options, &mut rep, &mut |_| {}).unwrap()
+    run(&stream, config, &options, &mut rep, &mut |_| {}).unwrap()
 }
 
 fn ate_m(out: &RunOutput, gt_path: &std::path::Path, tag: &str) -> f64 {
@@ -66,15 +69,15 @@ fn ate_m(out: &RunOutput, gt_path: &std::path::Path, tag: &str) -> f64 {
     r.ape_trans.rmse
 }
 
-/// The GT body pose nearest to `t_s`.
+/// The GT body pose at `t_s`: translation interpolated linearly between the two GT samples
+/// around it (at 7.2 m/s the 5 ms GT spacing alone is 3.6 cm), rotation of the nearer one.
 fn gt_at(gt: &[(f64, Pose)], t_s: f64) -> Pose {
-    let i = gt.partition_point(|(t, _)| *t < t_s).min(gt.len() - 1);
-    let j = i.saturating_sub(1);
-    if (gt[j].0 - t_s).abs() < (gt[i].0 - t_s).abs() {
-        gt[j].1
-    } else {
-        gt[i].1
-    }
+    let i = gt.partition_point(|(t, _)| *t < t_s).clamp(1, gt.len() - 1);
+    let ((ta, a), (tb, b)) = (gt[i - 1], gt[i]);
+    let s = ((t_s - ta) / (tb - ta).max(1e-12)).clamp(0.0, 1.0);
+    let mut p = if s < 0.5 { a } else { b };
+    p.translation.vector = a.translation.vector * (1.0 - s) + b.translation.vector * s;
+    p
 }
 
 fn load_gt(path: &std::path::Path) -> Vec<(f64, Pose)> {
@@ -115,40 +118,69 @@ fn check_loops(out: &RunOutput, gt_path: &std::path::Path) -> usize {
     report.accepted
 }
 
-fn acceptance(name: &str, check_ate: bool) {
-    let Some(dir) = scenario_dir(name) else {
-        return;
-    };
+/// Runs `name` with and without loops; checks every accepted loop against the ground truth and
+/// returns (ATE with loops, ATE without, accepted loops).
+fn acceptance(dir: &std::path::Path, name: &str, config: &Config) -> (f64, f64, usize) {
     let gt = dir.join("gt.tum");
-    let with = run_scenario(&dir, name, false);
+    let with = run_scenario(dir, name, config, false);
     let accepted = check_loops(&with, &gt);
-    assert!(accepted >= 1, "{name}: no loop accepted");
-    if !check_ate {
-        return;
-    }
-    let without = run_scenario(&dir, name, true);
+    let without = run_scenario(dir, name, config, true);
     let (a, b) = (ate_m(&with, &gt, "with"), ate_m(&without, &gt, "without"));
     eprintln!("{name}: ATE {a:.4} m with loops, {b:.4} m without ({accepted} loops)");
+    (a, b, accepted)
+}
+
+fn assert_halved_or_2cm(name: &str, (with, without, accepted): (f64, f64, usize)) {
+    assert!(accepted >= 1, "{name}: no loop accepted");
     assert!(
-        a <= 0.5 * b || a <= 0.02,
-        "{name}: ATE {a} m with loops vs {b} m without"
+        with <= 0.5 * without || with <= 0.02,
+        "{name}: ATE {with} m with loops vs {without} m without"
     );
 }
 
+/// CI-sized: `street_loop` (see the module comment).
 #[test]
-fn street_loops_are_true_and_halve_the_ate() {
-    acceptance("street", true);
+fn street_loop_ci_loops_are_true_and_halve_the_ate() {
+    let root = std::env::var("MMSLAM_SIM_CI")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| common::repo_dir().join("data/sim-ci"));
+    if !root.join("timings.txt").is_file() {
+        eprintln!(
+            "notice: {} not generated (bash scripts/gen_scenarios.sh --ci); skipping",
+            root.display()
+        );
+        return;
+    }
+    let dir = scenario_dir("MMSLAM_SIM_CI", "sim-ci", "street_loop")
+        .expect("the --ci set was generated without street_loop (scripts/gen_scenarios.sh)");
+    let r = acceptance(&dir, "street_loop", &street_loop_config());
+    assert_halved_or_2cm("street_loop", r);
+    // Regression bound: 4.4 cm measured (12.3 cm without loops, 3 loops accepted).
+    assert!(r.0 < 0.06, "street_loop: ATE {} m with loops", r.0);
+}
+
+/// The defaults, with the paper's bad-frame threshold (100 edges per Livox frame, tuned for
+/// full frames) scaled to the 10 % points of `street_loop`, as `testdata/tiny/mmslam.toml` does.
+fn street_loop_config() -> Config {
+    let mut c = Config::default();
+    c.merge.min_edges = 10;
+    c
 }
 
 #[test]
-fn hall_loops_are_true() {
-    acceptance("hall", false);
+#[ignore = "full scenario, minutes: cargo test --release --test loops_sim -- --ignored"]
+fn street_full_loops_are_true_and_halve_the_ate() {
+    let Some(dir) = scenario_dir("MMSLAM_SIM_FULL", "sim", "street") else {
+        return;
+    };
+    assert_halved_or_2cm("street", acceptance(&dir, "street", &Config::default()));
 }
 
-/// Fails today: the front end slides up to 2 m during the hall's static start (before any loop
-/// can help), which dominates the ATE of both runs (see docs/loops.md).
 #[test]
-#[ignore = "front-end start-up excursion on the hall dominates the ATE (docs/loops.md)"]
-fn hall_loops_halve_the_ate() {
-    acceptance("hall", true);
+#[ignore = "full scenario, minutes: cargo test --release --test loops_sim -- --ignored"]
+fn hall_full_loops_are_true_and_halve_the_ate() {
+    let Some(dir) = scenario_dir("MMSLAM_SIM_FULL", "sim", "hall") else {
+        return;
+    };
+    assert_halved_or_2cm("hall", acceptance(&dir, "hall", &Config::default()));
 }

@@ -93,11 +93,17 @@ fn per_sensor_maps_hold_one_lidar_each_and_are_deterministic() {
         "unexpected files (a temporary file left behind?)"
     );
     for (name, bytes) in &one {
-        assert!(two[name] == *bytes, "{name} differs between 1 and 2 threads");
+        assert!(
+            two[name] == *bytes,
+            "{name} differs between 1 and 2 threads"
+        );
     }
     // The option adds files; the fused map and trajectory stay the same bytes.
     for name in ["map.ply", "map.laz", "trajectory.tum"] {
-        assert!(fused_only[name] == one[name], "{name} changed with per_sensor");
+        assert!(
+            fused_only[name] == one[name],
+            "{name} changed with per_sensor"
+        );
     }
     assert!(!fused_only.contains_key("map_velodyne.ply"));
 

@@ -16,6 +16,8 @@ def parser():
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--duration-scale", type=float, default=1.0,
                    help="simulate static start + F x the motion (F < 1 truncates; no return to start)")
+    p.add_argument("--speed-scale", type=float, default=1.0,
+                   help="street only: drive the loop F x faster (3.6 m/s x F); shorter bag, same path")
     p.add_argument("--points-scale", type=float, default=1.0,
                    help="scales VLP-16 azimuth steps (1800) and Livox point rate (240k/s)")
     p.add_argument("--velodyne-points-scale", type=float, default=None)
@@ -44,7 +46,8 @@ def main(argv=None):
     from .sim import Config, run
 
     cfg = Config(scenario=a.scenario, out=a.out, name=a.name, seed=a.seed,
-                 duration_scale=a.duration_scale, points_scale=a.points_scale,
+                 duration_scale=a.duration_scale, speed_scale=a.speed_scale,
+                 points_scale=a.points_scale,
                  velodyne_points_scale=a.velodyne_points_scale, livox_points_scale=a.livox_points_scale,
                  velodyne_clock_offset_s=a.velodyne_clock_offset_s,
                  livox_clock_offset_s=a.livox_clock_offset_s,

@@ -432,6 +432,7 @@ def build_street(rng):
 
 
 def design_street(sc, t_static, scale=1.0):
+    """The 200 m block loop in the right-hand lane at 3.6 m/s x `scale` (speed only)."""
     cl = rounded_polyline([(0.0, 0.0), (70.0, 0.0), (70.0, 30.0), (0.0, 30.0)], radius=8.0,
                           closed=True, step=0.1)
     # drive in the right-hand lane (counter-clockwise loop -> right = outside)
@@ -444,8 +445,9 @@ def design_street(sc, t_static, scale=1.0):
     x0, y0 = lane[0]
     yaw0 = math.atan2(lane[1, 1] - lane[0, 1], lane[1, 0] - lane[0, 0])
     d = Designer(float(x0), float(y0), yaw0, t_static)
-    d.follow(lane, 3.6, t_ramp=3.0)
-    return d, 1.9, dict(roll=0.5 * DEG, pitch=0.4 * DEG, bob=0.006, f_step=1.3, v_ref=3.6,
+    v = 3.6 * scale
+    d.follow(lane, v, t_ramp=3.0)
+    return d, 1.9, dict(roll=0.5 * DEG, pitch=0.4 * DEG, bob=0.006, f_step=1.3, v_ref=v,
                         pitch_slow=0.3 * DEG)
 
 

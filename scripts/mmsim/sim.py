@@ -36,6 +36,7 @@ class Config:
     name: str | None = None
     seed: int = 1
     duration_scale: float = 1.0
+    speed_scale: float = 1.0  # street only (see scenes.design_street)
     points_scale: float = 1.0
     velodyne_points_scale: float | None = None
     livox_points_scale: float | None = None
@@ -77,7 +78,9 @@ def run(cfg: Config):
     build, design = SCENARIOS[cfg.scenario]
     scene = build(r_scene).finalize()
     t_static = cfg.static_s if cfg.static_s is not None else STATIC_S[cfg.scenario]
-    designer, mount_h, sway = design(scene, t_static)
+    if cfg.speed_scale != 1.0 and cfg.scenario != "street":
+        raise ValueError(f"--speed-scale is only implemented for the street scenario, not {cfg.scenario}")
+    designer, mount_h, sway = design(scene, t_static, scale=cfg.speed_scale)
     traj = build_trajectory(designer, scene, mount_h, sway, t_end_still=cfg.end_still_s, rng=r_traj)
     T_full = traj.duration
     if cfg.duration_scale >= 1.0:

@@ -38,8 +38,10 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
             let cloud = output.map.render(Some(lidar.id.0))?;
             let stem = format!("map_{}", file_safe(&lidar.name));
             written.extend(write_map(dir, &stem, &cloud)?);
-            per_sensor.push(json!({"sensor": lidar.name, "id": lidar.id.0, "file_stem": stem,
-                                   "points": cloud.len()}));
+            per_sensor.push(
+                json!({"sensor": lidar.name, "id": lidar.id.0, "file_stem": stem,
+                                   "points": cloud.len()}),
+            );
         }
     }
     let cloud = output.map.render(None)?;
