@@ -5,9 +5,8 @@
 #   apt-get install -y libusb-1.0-0 libgl1 libgomp1
 #   python3 -m venv .venv-peers && .venv-peers/bin/pip install "kiss-icp==1.3.0" "evo==1.38.1" \
 #       "rosbags>=0.11.1,<0.12,!=0.11.6"
-# KISS_CONFIG=default (default): KISS-ICP's default config (deskew on, max_range 100, voxel =
-#   max_range/100 = 1 m, adaptive threshold) except max_num_threads = 2.
-# KISS_CONFIG=indoor: max_range 30, min_range 0.5, voxel 0.3 m (the "room" config of peers.md).
+# KISS_CONFIG=default (default) or indoor: scripts/peers/kiss_<config>.yaml (also used by
+#   scripts/bench.py): KISS-ICP's defaults with 2 threads, or the 0.3 m-voxel room config.
 # Per scenario it prints the evo APE (SE(3)-aligned) and the unaligned end-to-start drift, and
 # appends a row to SIM_DIR/kiss_results_<config>.md.
 set -euo pipefail
@@ -19,36 +18,15 @@ VP=.venv-peers/bin
 CONF=${KISS_CONFIG:-default}
 OUTROOT=${KISS_OUT:-results/kiss}/$CONF
 mkdir -p "$OUTROOT"
-if [ "$CONF" = indoor ]; then
-cat > "$OUTROOT/kiss.yaml" <<YAML
-out_dir: $OUTROOT/runs
-data:
-  deskew: true
-  max_range: 30.0
-  min_range: 0.5
-mapping:
-  voxel_size: 0.3
-registration:
-  max_num_threads: 2
-YAML
-else
-cat > "$OUTROOT/kiss.yaml" <<YAML
-out_dir: $OUTROOT/runs
-data:
-  deskew: true
-  max_range: 100.0
-  min_range: 0.0
-registration:
-  max_num_threads: 2
-YAML
-fi
+CFG=scripts/peers/kiss_$CONF.yaml
+[ -f "$CFG" ] || { echo "unknown KISS_CONFIG $CONF (no $CFG)" >&2; exit 2; }
 RES="$SIM/kiss_results_$CONF.md"
 echo "| scenario | frames | ATE RMSE [m] | ATE mean [m] | ATE max [m] | end drift [m] | end drift [deg] | wall [s] |" > "$RES"
 echo "|---|---|---|---|---|---|---|---|" >> "$RES"
 for s in $SCEN; do
   d="$SIM/$s"
   t0=$(date +%s)
-  COLUMNS=120 $VP/kiss_icp_pipeline --config "$OUTROOT/kiss.yaml" --topic /velodyne_points "$d/$s.bag" > "$OUTROOT/$s.log" 2>&1
+  COLUMNS=120 kiss_icp_out_dir="$OUTROOT/runs" $VP/kiss_icp_pipeline --config "$CFG" --topic /velodyne_points "$d/$s.bag" > "$OUTROOT/$s.log" 2>&1
   t1=$(date +%s)
   run=$(readlink -f "$OUTROOT/runs/latest")
   PYTHONPATH= $VP/python scripts/kiss_eval.py "$run" "$d" "$OUTROOT/${s}_est.tum" | tee "$OUTROOT/${s}_drift.txt"
