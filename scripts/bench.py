@@ -82,6 +82,25 @@ def parse_time_v(path: Path) -> dict:
     return out
 
 
+def sample_memory(proc: subprocess.Popen, period_s: float = 0.25) -> dict:
+    """Waits for proc (nice -> /usr/bin/time -> tool) while sampling the tool's
+    /proc/<pid>/status: peaks of VmRSS (what `time -v` reports as max RSS), RssAnon (heap,
+    i.e. what the process holds) and RssFile (mapped file pages, e.g. a memory-mapped bag)."""
+    peak = {"peak_vm_rss_mb": 0.0, "peak_rss_anon_mb": 0.0, "peak_rss_file_mb": 0.0}
+    keys = {"VmRSS:": "peak_vm_rss_mb", "RssAnon:": "peak_rss_anon_mb", "RssFile:": "peak_rss_file_mb"}
+    while proc.poll() is None:
+        try:
+            kids = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+            for line in Path(f"/proc/{kids[0]}/status").read_text().splitlines() if kids else []:
+                k = keys.get(line.split(" ", 1)[0].split("\t", 1)[0])
+                if k:
+                    peak[k] = max(peak[k], int(line.split()[1]) / 1024.0)
+        except (OSError, IndexError, ValueError):
+            pass
+        time.sleep(period_s)
+    return peak
+
+
 def timed(cmd: list[str], workdir: Path, name: str, nice: int, env: dict | None = None) -> dict:
     """Runs cmd under nice + /usr/bin/time -v; stdout+stderr go to workdir/<name>.log."""
     workdir.mkdir(parents=True, exist_ok=True)
@@ -92,9 +111,12 @@ def timed(cmd: list[str], workdir: Path, name: str, nice: int, env: dict | None 
     log(f"{name}: {' '.join(cmd)}")
     t0 = time.monotonic()
     with open(workdir / f"{name}.log", "w") as logf:
-        rc = subprocess.call(full, stdout=logf, stderr=subprocess.STDOUT, cwd=workdir,
-                             env={**os.environ, **(env or {})})
+        proc = subprocess.Popen(full, stdout=logf, stderr=subprocess.STDOUT, cwd=workdir,
+                                env={**os.environ, **(env or {})})
+        mem = sample_memory(proc)
+        rc = proc.returncode
     res = parse_time_v(tfile)
+    res.update(mem)
     res.setdefault("wall_s", time.monotonic() - t0)
     res.update(rc=rc, command=" ".join(cmd), load_before=load0, load_after=loadavg())
     log(f"{name}: rc {rc}, wall {res['wall_s']:.1f} s, cpu {res.get('cpu_s', float('nan')):.1f} s, "
@@ -387,7 +409,7 @@ def markdown(res: dict) -> str:
          f"{res['load_start']} / {res['load_end']}. Command: `{res['command']}`",
          "",
          "| tool | wall [s] | CPU user+sys [s] | ms/sweep (wall) | ms/sweep (CPU) | sweeps/s | real-time factor "
-         "(wall / CPU) | peak RSS [MB] | ATE RMSE [cm] | end-to-end [cm] | ATE in VLP-16 frame [cm] | note |",
+         "(wall / CPU) | peak RSS [MB] (anon / file) | ATE RMSE [cm] | end-to-end [cm] | ATE in VLP-16 frame [cm] | note |",
          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in res["runs"]:
         ev = r.get("eval", {})
@@ -400,7 +422,8 @@ def markdown(res: dict) -> str:
         L.append(f"| {r['label']} | {fmt(r.get('wall_s'))} | {fmt(r.get('cpu_s'))} | "
                  f"{fmt(r.get('ms_per_sweep_wall'), 2)} | {fmt(r.get('ms_per_sweep_cpu'), 2)} | "
                  f"{fmt(r.get('sweeps_per_s'))} | {fmt(r.get('realtime_factor'))} / "
-                 f"{fmt(r.get('realtime_factor_cpu'))} | {fmt(r.get('max_rss_mb'), 0)} | "
+                 f"{fmt(r.get('realtime_factor_cpu'))} | {fmt(r.get('max_rss_mb'), 0)} "
+                 f"({fmt(r.get('peak_rss_anon_mb'), 0)} / {fmt(r.get('peak_rss_file_mb'), 0)}) | "
                  f"{fmt(ate * 100 if isinstance(ate, float) else None, 2)} | "
                  f"{fmt(e2e * 100 if isinstance(e2e, float) else None, 1)} | "
                  f"{fmt(av * 100 if isinstance(av, float) else None, 2)} | {note} |")

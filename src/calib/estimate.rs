@@ -9,7 +9,7 @@
 
 use super::extrinsic::{self, ExtrinsicParams, ExtrinsicQuality};
 use super::stationary::{self, Segment, StationaryParams};
-use super::time_offset::{self, GyroTrack, TimeOffsetEstimate, TimeOffsetParams};
+use super::time_offset::{self, GyroTrack, ScanTimes, TimeOffsetEstimate, TimeOffsetParams};
 use super::{AccelUnit, LidarKind, Rig};
 use crate::decode::{ImuSample, LidarScan};
 use crate::error::{Error, Result};
@@ -134,13 +134,7 @@ fn accel_scale(rig: &Rig, imu: &[ImuSample]) -> f64 {
 
 /// First and last point time of a scan, shifted into the IMU clock by `offset_s`.
 fn span_imu(scan: &LidarScan, offset_s: f64) -> Option<(f64, f64)> {
-    let (a, b) = scan
-        .points
-        .iter()
-        .fold((i64::MAX, i64::MIN), |(lo, hi), p| {
-            (lo.min(p.t.0), hi.max(p.t.0))
-        });
-    (a <= b).then_some((a as f64 * 1e-9 + offset_s, b as f64 * 1e-9 + offset_s))
+    ScanTimes::of(scan).map(|t| t.span_imu_s(offset_s))
 }
 
 fn inside(seg: &Segment, span: (f64, f64), margin: f64) -> bool {
@@ -292,9 +286,8 @@ pub fn calibrate(
         for (k, l) in initial.lidars.iter().enumerate() {
             let body_from_lidar = rig.lidars[k].body_from_lidar;
             let off0 = l.time_offset_s;
-            let moving = |s: &LidarScan| {
-                span_imu(s, off0).is_some_and(|sp| !inside(&seg, sp, -p.segment_margin_s))
-            };
+            let moving =
+                |s: &ScanTimes| !inside(&seg, s.span_imu_s(off0), -p.segment_margin_s);
             let est = time_offset::estimate(
                 &l.name,
                 &per_lidar[k],

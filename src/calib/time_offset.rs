@@ -17,7 +17,7 @@ use crate::geom::Pose;
 use crate::geom::lie::{exp_so3, log_so3};
 use crate::registration::gicp::{self, GicpParams, RobustKernel, Stage};
 use crate::registration::solver::SolverParams;
-use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -105,6 +105,10 @@ pub struct TimeOffsetEstimate {
 pub struct GyroTrack {
     t: Vec<i64>,
     q: Vec<UnitQuaternion<f64>>,
+    /// Rotation vector of the step into sample `k`: `q[k] = q[k - 1] * Exp(step[k])` (`step[0]`
+    /// is zero). Between samples the orientation is `q[k - 1] * Exp(s * step[k])`: the slerp
+    /// from `q[k - 1]` to `q[k]`, evaluated without `acos` and `sin`.
+    step: Vec<Vector3<f64>>,
 }
 
 impl GyroTrack {
@@ -112,37 +116,67 @@ impl GyroTrack {
     pub fn new(imu: &[ImuSample], gyro_bias: &Vector3<f64>) -> Self {
         let mut t = Vec::with_capacity(imu.len());
         let mut q = Vec::with_capacity(imu.len());
+        let mut step = Vec::with_capacity(imu.len());
         let mut cur = UnitQuaternion::identity();
         for (k, m) in imu.iter().enumerate() {
+            let mut phi = Vector3::zeros();
             if let Some(prev) = k.checked_sub(1).and_then(|j| imu.get(j)) {
                 let dt = (m.t.0 - prev.t.0) as f64 * 1e-9;
                 let w = 0.5 * (m.gyro_rad_s + prev.gyro_rad_s) - gyro_bias;
-                cur *= exp_so3(&(w * dt));
+                phi = w * dt;
+                cur *= exp_so3(&phi);
             }
             t.push(m.t.0);
             q.push(cur);
+            step.push(phi);
         }
-        Self { t, q }
+        Self { t, q, step }
     }
 
-    /// Orientation at `t_ns` (IMU clock) by slerp, `None` outside the samples.
+    /// Orientation at `t_ns` (IMU clock), interpolated along the gyro step between the
+    /// neighbouring samples (= their slerp), `None` outside the samples.
     pub fn at(&self, t_ns: f64) -> Option<UnitQuaternion<f64>> {
         let first = *self.t.first()? as f64;
         let last = *self.t.last()? as f64;
         if !(t_ns >= first && t_ns <= last) {
             return None;
         }
-        let k = self
-            .t
-            .partition_point(|&x| (x as f64) <= t_ns)
-            .clamp(1, self.t.len().max(2) - 1);
+        if self.t.len() < 2 {
+            return self.q.first().copied();
+        }
+        let k = self.upper_index(t_ns, first, last).clamp(1, self.t.len() - 1);
         let (t0, t1) = (self.t[k - 1] as f64, self.t[k] as f64);
         let s = if t1 > t0 {
             (t_ns - t0) / (t1 - t0)
         } else {
             0.0
         };
-        Some(self.q[k - 1].slerp(&self.q[k], s))
+        Some(self.q[k - 1] * exp_small(&(self.step[k] * s)))
+    }
+
+    /// The first index whose stamp is after `t_ns` (`partition_point(|x| x <= t_ns)`), found
+    /// from a guess for evenly spaced samples and a short walk; a binary search when the walk
+    /// gets long (gaps, irregular rates).
+    fn upper_index(&self, t_ns: f64, first: f64, last: f64) -> usize {
+        let n = self.t.len();
+        let before = |k: usize| (self.t[k] as f64) <= t_ns;
+        let span = last - first;
+        let guess = if span > 0.0 {
+            ((t_ns - first) / span * (n - 1) as f64) as usize
+        } else {
+            0
+        };
+        let mut k = guess.min(n);
+        for _ in 0..8 {
+            if k > 0 && !before(k - 1) {
+                k -= 1;
+            } else if k < n && before(k) {
+                k += 1;
+            } else {
+                return k;
+            }
+        }
+        self.t.partition_point(|&x| (x as f64) <= t_ns)
     }
 
     /// Body rotation from `a` to `b` (IMU clock, ns): `R(a)^T R(b)`.
@@ -151,14 +185,53 @@ impl GyroTrack {
     }
 }
 
-/// Mean point time of a scan, ns (sensor clock).
-pub fn mean_time_ns(scan: &LidarScan) -> Option<f64> {
-    if scan.points.is_empty() {
-        return None;
+/// `Exp(phi)` for the small rotation of one IMU step (|phi| < 0.02 rad, i.e. below
+/// 230 deg/s at 200 Hz) from the Taylor series of `cos(h)` and `sin(h) / h`, `h = |phi| / 2`,
+/// whose first omitted terms are below 1e-20: [`exp_so3`] to rounding, without trigonometric
+/// calls (this runs once per deskewed point). Larger rotations use [`exp_so3`].
+fn exp_small(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let h2 = 0.25 * phi.norm_squared();
+    if h2 >= 1e-4 {
+        return exp_so3(phi);
     }
-    let t0 = scan.points[0].t.0;
-    let s: f64 = scan.points.iter().map(|p| (p.t.0 - t0) as f64).sum();
-    Some(t0 as f64 + s / scan.points.len() as f64)
+    let cos_h = 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0 * (1.0 - h2 / 30.0 * (1.0 - h2 / 56.0)));
+    let sinc_h = 1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0 * (1.0 - h2 / 72.0)));
+    let v = phi * (0.5 * sinc_h);
+    UnitQuaternion::new_unchecked(Quaternion::new(cos_h, v.x, v.y, v.z))
+}
+
+/// First, last and mean point time of a scan, ns (sensor clock), computed once per scan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScanTimes {
+    pub first_ns: i64,
+    pub last_ns: i64,
+    pub mean_ns: f64,
+}
+
+impl ScanTimes {
+    /// `None` for a scan without points.
+    pub fn of(scan: &LidarScan) -> Option<ScanTimes> {
+        let t0 = scan.points.first()?.t.0;
+        let (mut lo, mut hi, mut sum) = (i64::MAX, i64::MIN, 0.0);
+        for p in &scan.points {
+            lo = lo.min(p.t.0);
+            hi = hi.max(p.t.0);
+            sum += (p.t.0 - t0) as f64;
+        }
+        Some(ScanTimes {
+            first_ns: lo,
+            last_ns: hi,
+            mean_ns: t0 as f64 + sum / scan.points.len() as f64,
+        })
+    }
+
+    /// First and last point time in seconds, moved into the IMU clock by `offset_s`.
+    pub fn span_imu_s(&self, offset_s: f64) -> (f64, f64) {
+        (
+            self.first_ns as f64 * 1e-9 + offset_s,
+            self.last_ns as f64 * 1e-9 + offset_s,
+        )
+    }
 }
 
 /// Points of `scan` moved to the LiDAR pose at `t_ref_ns`: rotation from the gyro, translation
@@ -174,7 +247,8 @@ fn deskewed(
 ) -> Vec<Vector3<f64>> {
     let r_bl = body_from_lidar.rotation;
     let off = offset_s * 1e9;
-    let q_ref = track.at(t_ref_ns + off);
+    // lidar_from_body * body(t_ref)^-1, once per scan.
+    let ref_inv = track.at(t_ref_ns + off).map(|a| r_bl.inverse() * a.inverse());
     scan.points
         .iter()
         .filter_map(|pt| {
@@ -187,8 +261,8 @@ fn deskewed(
             if !(r >= p.min_range_m && r <= p.max_range_m) {
                 return None;
             }
-            let corr = match (q_ref, track.at(pt.t.0 as f64 + off)) {
-                (Some(a), Some(b)) => r_bl.inverse() * (a.inverse() * b) * r_bl,
+            let corr = match (ref_inv, track.at(pt.t.0 as f64 + off)) {
+                (Some(a), Some(b)) => a * b * r_bl,
                 _ => UnitQuaternion::identity(),
             };
             Some(corr * v + velocity * ((pt.t.0 as f64 - t_ref_ns) * 1e-9))
@@ -206,16 +280,17 @@ struct Pair {
     velocity: Vector3<f64>,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn register_pair(
     a: &LidarScan,
     b: &LidarScan,
+    (ta, tb): (f64, f64),
     offset_s: f64,
     velocity: &Vector3<f64>,
     track: &GyroTrack,
     body_from_lidar: &Pose,
     p: &TimeOffsetParams,
 ) -> Option<Pair> {
-    let (ta, tb) = (mean_time_ns(a)?, mean_time_ns(b)?);
     let pa = deskewed(a, ta, offset_s, velocity, track, body_from_lidar, p);
     let pb = deskewed(b, tb, offset_s, velocity, track, body_from_lidar, p);
     let r_bl = body_from_lidar.rotation;
@@ -282,8 +357,8 @@ fn minimise(
 /// gyro rotation (at `offset_s`) is at most `p.max_pair_rotation_deg`; evenly thinned to
 /// `p.max_pairs`.
 fn pick_pairs(
-    scans: &[&LidarScan],
-    moving: &dyn Fn(&LidarScan) -> bool,
+    times: &[Option<ScanTimes>],
+    moving: &dyn Fn(&ScanTimes) -> bool,
     track: &GyroTrack,
     offset_s: f64,
     p: &TimeOffsetParams,
@@ -291,16 +366,16 @@ fn pick_pairs(
     let off = offset_s * 1e9;
     let max_rot = p.max_pair_rotation_deg.to_radians();
     let fits = |a: usize, b: usize| -> bool {
-        let (Some(ta), Some(tb)) = (mean_time_ns(scans[a]), mean_time_ns(scans[b])) else {
+        let (Some(Some(ta)), Some(Some(tb))) = (times.get(a), times.get(b)) else {
             return false;
         };
-        moving(scans[a])
-            && moving(scans[b])
+        moving(ta)
+            && moving(tb)
             && track
-                .between(ta + off, tb + off)
+                .between(ta.mean_ns + off, tb.mean_ns + off)
                 .is_some_and(|q| q.angle() <= max_rot)
     };
-    let all: Vec<(usize, usize)> = (1..scans.len())
+    let all: Vec<(usize, usize)> = (1..times.len())
         .filter_map(|i| {
             (1..=p.pair_stride.max(1).min(i))
                 .rev()
@@ -318,17 +393,23 @@ fn pick_pairs(
 }
 
 /// Estimates the clock offset of the LiDAR whose time-sorted `scans` are given. `moving` says
-/// whether a scan lies in the motion part of the recording; `initial_offset_s` centres the search.
+/// whether a scan (by its point times) lies in the motion part of the recording;
+/// `initial_offset_s` centres the search.
 pub fn estimate(
     name: &str,
     scans: &[&LidarScan],
     body_from_lidar: &Pose,
     track: &GyroTrack,
-    moving: &dyn Fn(&LidarScan) -> bool,
+    moving: &dyn Fn(&ScanTimes) -> bool,
     initial_offset_s: f64,
     p: &TimeOffsetParams,
 ) -> Result<TimeOffsetEstimate> {
-    let idx = pick_pairs(scans, moving, track, initial_offset_s, p);
+    let times: Vec<Option<ScanTimes>> = scans.iter().map(|s| ScanTimes::of(s)).collect();
+    let idx: Vec<(usize, usize, (f64, f64))> =
+        pick_pairs(&times, moving, track, initial_offset_s, p)
+            .into_iter()
+            .filter_map(|(a, b)| Some((a, b, (times[a]?.mean_ns, times[b]?.mean_ns))))
+            .collect();
     let mut offset = initial_offset_s;
     let mut out = None;
     let mut velocities = vec![Vector3::zeros(); idx.len()];
@@ -337,8 +418,8 @@ pub fn estimate(
             .par_iter()
             .zip(velocities.par_iter())
             .with_min_len(1)
-            .map(|(&(a, b), v)| {
-                register_pair(scans[a], scans[b], offset, v, track, body_from_lidar, p)
+            .map(|(&(a, b, t), v)| {
+                register_pair(scans[a], scans[b], t, offset, v, track, body_from_lidar, p)
             })
             .collect();
         for (v, r) in velocities.iter_mut().zip(&registered) {
@@ -403,5 +484,61 @@ fn summarise(pairs: &[Pair], d: f64, s: f64, curv: f64) -> TimeOffsetEstimate {
         num_pairs: pairs.len(),
         residual_rms_deg: (s / k).sqrt().to_degrees(),
         rotation_rate_rms_deg_s: rate2.sqrt().to_degrees(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::time::Stamp;
+
+    /// 200 Hz with jitter, one dropped sample and a 40 ms gap; up to 230 deg/s.
+    fn track() -> (Vec<ImuSample>, GyroTrack) {
+        let mut imu = Vec::new();
+        let mut t_ns = 1_700_000_000_000_000_000i64;
+        for k in 0..400 {
+            t_ns += match k {
+                57 => 10_000_000,
+                200 => 40_000_000,
+                _ => 5_000_000 + (k % 7) * 13_000 - 39_000,
+            };
+            let x = k as f64 * 0.03;
+            imu.push(ImuSample {
+                t: Stamp(t_ns),
+                gyro_rad_s: Vector3::new(0.4 * x.sin(), 4.0 * (0.7 * x).cos(), 1.2),
+                accel_raw: Vector3::new(0.0, 0.0, 1.0),
+            });
+        }
+        let bias = Vector3::new(0.01, -0.02, 0.005);
+        let tr = GyroTrack::new(&imu, &bias);
+        (imu, tr)
+    }
+
+    #[test]
+    fn interpolation_equals_slerp_and_the_index_equals_a_binary_search() {
+        let (imu, tr) = track();
+        let (t0, t1) = (imu[0].t.0 as f64, imu[imu.len() - 1].t.0 as f64);
+        let mut worst: f64 = 0.0;
+        for i in 0..=20_000 {
+            let t = t0 + (t1 - t0) * i as f64 / 20_000.0;
+            let exact = tr.t.partition_point(|&x| (x as f64) <= t);
+            assert_eq!(tr.upper_index(t, t0, t1), exact, "at {t}");
+            let k = exact.clamp(1, tr.t.len() - 1);
+            let s = (t - tr.t[k - 1] as f64) / (tr.t[k] - tr.t[k - 1]) as f64;
+            let slerp = tr.q[k - 1].slerp(&tr.q[k], s);
+            worst = worst.max(tr.at(t).unwrap().angle_to(&slerp));
+        }
+        assert!(worst < 1e-9, "largest difference to slerp {worst} rad");
+        assert!(tr.at(t0 - 1.0).is_none() && tr.at(t1 + 1.0).is_none());
+    }
+
+    #[test]
+    fn small_angle_exponential_matches_the_exact_one() {
+        for &a in &[0.0, 1e-9, 1e-4, 3e-3, 0.0199, 0.0201, 0.3] {
+            let phi = Vector3::new(0.6, -0.48, 0.64) * a;
+            let d = exp_small(&phi).angle_to(&exp_so3(&phi));
+            assert!(d < 1e-15, "|phi| {a}: {d}");
+            assert!((exp_small(&phi).quaternion().norm() - 1.0).abs() < 1e-15);
+        }
     }
 }
