@@ -9,7 +9,7 @@ Horizon + IMU) it runs `mmslam run BAG --rig rig.toml --out DIR [--lidars NAME]`
 `trajectory.tum` with `mmslam eval --gt gt.tum` (SE(3)-aligned ATE). Then it runs the peers on
 the same ROS 1 bag, one at a time, each under `/usr/bin/time -v`:
 
-- KISS-ICP 1.3.0 (`kiss_icp_pipeline`, VLP-16 topic only, scripts/peers/kiss_<--peer-config>.yaml);
+- KISS-ICP 1.3.0 (`kiss_icp_pipeline`, VLP-16 topic only, scripts/peers/kiss_<--kiss-config>.yaml);
 - RKO-LIO 0.4.0 (VLP-16 + IMU, scripts/peers/rko_lio_run.py: the CLI's pipeline with the IMU
   acceleration converted from g to m/s^2);
 - GenZ-LIO 0.1.1 (`genz_lio_pipeline run`, VLP-16 + IMU, its default/velodyne.yaml with the
@@ -249,14 +249,19 @@ def score_peer(binary: Path, sc: Scenario, stamps, world_from_x: np.ndarray, x_i
     return ev
 
 
-def run_kiss(binary: Path, sc: Scenario, out: Path, a) -> dict:
-    wd = out / "kiss"
+def peer_start(out: Path, tool: str, py: Path, dist: str) -> tuple[Path, dict]:
+    """A fresh work folder for the tool and the start of its row (with the installed version)."""
+    wd = out / tool
     shutil.rmtree(wd, ignore_errors=True)
     wd.mkdir(parents=True)
-    cfg = REPO / "scripts" / "peers" / f"kiss_{a.peer_config}.yaml"
+    return wd, {"tool": tool, "label": PEER_LABEL[tool], "version": venv_version(py, dist)}
+
+
+def run_kiss(binary: Path, sc: Scenario, out: Path, a) -> dict:
+    wd, row = peer_start(out, "kiss", a.venv_peers / "bin" / "python", "kiss-icp")
+    cfg = REPO / "scripts" / "peers" / f"kiss_{a.kiss_config}.yaml"
     exe = a.venv_peers / "bin" / "kiss_icp_pipeline"
-    row = {"tool": "kiss", "label": PEER_LABEL["kiss"], "config": str(cfg.relative_to(REPO)),
-           "version": venv_version(a.venv_peers / "bin" / "python", "kiss-icp")}
+    row["config"] = str(cfg.relative_to(REPO))
     if not exe.exists():
         return {**row, "error": f"{exe} missing (install .venv-peers, docs/benchmarks.md)"}
     cmd = [str(exe), "--config", str(cfg), "--topic", str(sc.velodyne["topic"]), str(sc.bag)]
@@ -278,11 +283,8 @@ def run_kiss(binary: Path, sc: Scenario, out: Path, a) -> dict:
 
 
 def run_rko(binary: Path, sc: Scenario, out: Path, a) -> dict:
-    wd = out / "rko"
-    shutil.rmtree(wd, ignore_errors=True)
-    wd.mkdir(parents=True)
     py = a.venv_peers / "bin" / "python"
-    row = {"tool": "rko", "label": PEER_LABEL["rko"], "version": venv_version(py, "rko_lio")}
+    wd, row = peer_start(out, "rko", py, "rko_lio")
     if row["version"] == "not installed":
         return {**row, "error": "rko_lio is not installed in .venv-peers"}
     bv = sc.body_from_velodyne
@@ -294,7 +296,7 @@ def run_rko(binary: Path, sc: Scenario, out: Path, a) -> dict:
         "lidar_timestamps": {"force_relative": True},
         "lio": {"initialization_phase": True, "max_num_threads": a.peer_threads},
     }
-    if a.peer_config == "indoor":  # peers.md's room config; the 1 m default voxel drifts in the office
+    if a.rko_config == "indoor":  # peers.md's room config; the 1 m default voxel drifts in the office
         cfg["lio"].update(voxel_size=0.5, max_range=30.0)
     (wd / "rko.yaml").write_text(json.dumps(cfg, indent=1))  # JSON is YAML
     bagdir = wd / "bag"
@@ -320,12 +322,8 @@ def run_rko(binary: Path, sc: Scenario, out: Path, a) -> dict:
 
 
 def run_genz(binary: Path, sc: Scenario, out: Path, a) -> dict:
-    wd = out / "genz"
-    shutil.rmtree(wd, ignore_errors=True)
-    wd.mkdir(parents=True)
+    wd, row = peer_start(out, "genz", a.venv_genz / "bin" / "python", "genz-lio")
     exe = a.venv_genz / "bin" / "genz_lio_pipeline"
-    row = {"tool": "genz", "label": PEER_LABEL["genz"],
-           "version": venv_version(a.venv_genz / "bin" / "python", "genz-lio")}
     if not exe.exists():
         return {**row, "error": f"{exe} missing (install .venv-genz, docs/benchmarks.md)"}
     base = wd / "velodyne_default.yaml"
@@ -499,10 +497,11 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=None, help="default results/bench/<scenario>")
     ap.add_argument("--threads", type=int, default=None, help="mmslam --threads (default: all cores)")
     ap.add_argument("--peer-threads", type=int, default=2, help="thread limit given to each peer")
-    ap.add_argument("--peer-config", default="default", choices=["default", "indoor"],
-                    help="default: the peers' own defaults; indoor: KISS-ICP voxel 0.3 m / range 30 m "
-                         "(scripts/peers/kiss_indoor.yaml), RKO-LIO voxel 0.5 m / range 30 m. GenZ-LIO "
-                         "always uses its default/velodyne.yaml")
+    ap.add_argument("--kiss-config", default="default", choices=["default", "indoor"],
+                    help="scripts/peers/kiss_<cfg>.yaml: KISS-ICP defaults, or voxel 0.3 m / range 30 m")
+    ap.add_argument("--rko-config", default="default", choices=["default", "indoor"],
+                    help="RKO-LIO defaults, or voxel 0.5 m / range 30 m (peers.md's room config). "
+                         "GenZ-LIO always uses its default/velodyne.yaml")
     ap.add_argument("--no-loops", action="store_true", help="mmslam --no-loops")
     ap.add_argument("--nice", type=int, default=10, help="niceness of every measured process")
     ap.add_argument("--venv-peers", type=Path, default=REPO / ".venv-peers")
@@ -527,17 +526,20 @@ def main() -> int:
            "scenario": {"name": sc.name, "dir": str(sc.dir), "bag": str(sc.bag), "bag_mb": sc.bag_mb,
                         "duration_s": sc.duration_s, "n_velodyne": sc.n_velodyne},
            "settings": {"nice": a.nice, "mmslam_threads": a.threads, "peer_threads": a.peer_threads,
-                        "no_loops": a.no_loops, "peer_config": a.peer_config}, "runs": []}
-    for m in modes:
-        res["runs"].append(run_mmslam(binary, sc, m, out, a))
-    for p in peers:
+                        "no_loops": a.no_loops, "kiss_config": a.kiss_config,
+                        "rko_config": a.rko_config}, "runs": []}
+    jobs = [(m, lambda m=m: run_mmslam(binary, sc, m, out, a)) for m in modes]
+    jobs += [(p, lambda p=p: PEERS[p](binary, sc, out, a)) for p in peers]
+    for key, job in jobs:
         try:
-            res["runs"].append(PEERS[p](binary, sc, out, a))
-        except Exception as e:  # a broken peer gives a row, not a crash
-            res["runs"].append({"tool": p, "label": PEER_LABEL[p], "error": f"{type(e).__name__}: {e}"})
-    for r in res["runs"]:
+            r = job()
+        except Exception as e:  # a broken tool gives a row, not a crash
+            r = {"tool": key if key in PEERS else "mmslam", "label": PEER_LABEL.get(key, MODE_LABEL.get(key, key)),
+                 "error": f"{type(e).__name__}: {e}"}
         derive(r, sc)
-    res["load_end"] = loadavg()
+        res["runs"].append(r)
+        res["load_end"] = loadavg()
+        (out / "bench.json").write_text(json.dumps(res, indent=1))  # partial results survive an abort
     fused = next((r for r in res["runs"] if r.get("mode") == "fused" and r.get("ms_per_sweep_wall")), None)
     res["ratios"] = {}
     if fused:

@@ -2,7 +2,7 @@
 # Whole-run benchmark (issue 9): mmslam in each mode and the peers KISS-ICP, RKO-LIO and GenZ-LIO
 # on the same simulator bag, each under /usr/bin/time -v, scored with `mmslam eval --gt gt.tum`.
 #   scripts/bench.sh SCENARIO_DIR [--modes fused,velodyne,livox] [--peers kiss,rko,genz] [--out DIR]
-#                    [--threads N] [--peer-threads 2] [--peer-config default|indoor] [--no-loops]
+#                    [--threads N] [--peer-threads 2] [--kiss-config default|indoor] [--rko-config default|indoor] [--no-loops]
 #                    [--nice 10]
 # SCENARIO_DIR is a simulator output folder (data/sim/<s>/: <s>.bag, rig.toml, gt.tum,
 # gt_velodyne_sweeps.tum). Writes OUT (default results/bench/<s>)/{bench.json,bench.md,bench_<s>.png}

@@ -286,8 +286,7 @@ pub fn calibrate(
         for (k, l) in initial.lidars.iter().enumerate() {
             let body_from_lidar = rig.lidars[k].body_from_lidar;
             let off0 = l.time_offset_s;
-            let moving =
-                |s: &ScanTimes| !inside(&seg, s.span_imu_s(off0), -p.segment_margin_s);
+            let moving = |s: &ScanTimes| !inside(&seg, s.span_imu_s(off0), -p.segment_margin_s);
             let est = time_offset::estimate(
                 &l.name,
                 &per_lidar[k],

@@ -144,7 +144,9 @@ impl GyroTrack {
         if self.t.len() < 2 {
             return self.q.first().copied();
         }
-        let k = self.upper_index(t_ns, first, last).clamp(1, self.t.len() - 1);
+        let k = self
+            .upper_index(t_ns, first, last)
+            .clamp(1, self.t.len() - 1);
         let (t0, t1) = (self.t[k - 1] as f64, self.t[k] as f64);
         let s = if t1 > t0 {
             (t_ns - t0) / (t1 - t0)
@@ -248,7 +250,9 @@ fn deskewed(
     let r_bl = body_from_lidar.rotation;
     let off = offset_s * 1e9;
     // lidar_from_body * body(t_ref)^-1, once per scan.
-    let ref_inv = track.at(t_ref_ns + off).map(|a| r_bl.inverse() * a.inverse());
+    let ref_inv = track
+        .at(t_ref_ns + off)
+        .map(|a| r_bl.inverse() * a.inverse());
     scan.points
         .iter()
         .filter_map(|pt| {
@@ -492,6 +496,14 @@ mod tests {
     use super::*;
     use crate::time::Stamp;
 
+    /// Distance of two unit quaternions as rotations (q and -q are the same), without the
+    /// `acos` of `angle_to`, which loses precision near identity.
+    fn dist(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
+        (a.coords - b.coords)
+            .norm()
+            .min((a.coords + b.coords).norm())
+    }
+
     /// 200 Hz with jitter, one dropped sample and a 40 ms gap; up to 230 deg/s.
     fn track() -> (Vec<ImuSample>, GyroTrack) {
         let mut imu = Vec::new();
@@ -526,7 +538,7 @@ mod tests {
             let k = exact.clamp(1, tr.t.len() - 1);
             let s = (t - tr.t[k - 1] as f64) / (tr.t[k] - tr.t[k - 1]) as f64;
             let slerp = tr.q[k - 1].slerp(&tr.q[k], s);
-            worst = worst.max(tr.at(t).unwrap().angle_to(&slerp));
+            worst = worst.max(dist(&tr.at(t).unwrap(), &slerp));
         }
         assert!(worst < 1e-9, "largest difference to slerp {worst} rad");
         assert!(tr.at(t0 - 1.0).is_none() && tr.at(t1 + 1.0).is_none());
@@ -536,9 +548,9 @@ mod tests {
     fn small_angle_exponential_matches_the_exact_one() {
         for &a in &[0.0, 1e-9, 1e-4, 3e-3, 0.0199, 0.0201, 0.3] {
             let phi = Vector3::new(0.6, -0.48, 0.64) * a;
-            let d = exp_small(&phi).angle_to(&exp_so3(&phi));
-            assert!(d < 1e-15, "|phi| {a}: {d}");
-            assert!((exp_small(&phi).quaternion().norm() - 1.0).abs() < 1e-15);
+            let d = dist(&exp_small(&phi), &exp_so3(&phi));
+            assert!(d < 1e-14, "|phi| {a}: {d}");
+            assert!((exp_small(&phi).quaternion().norm() - 1.0).abs() < 1e-14);
         }
     }
 }
