@@ -407,7 +407,7 @@ def main():
     write_ros2(OUT / "ros2_mcap", items, ros2, StoragePlugin.MCAP)
     write_ros1_mcap(OUT / "ros1_zstd.mcap", items, ros1, CompressionType.ZSTD)
     write_ros1_mcap(OUT / "ros1_lz4.mcap", items, ros1, CompressionType.LZ4)
-    write_bad(ros1, ros2)
+    # testdata/bad/ (which starts with write_bad()) is written by scripts/make_bad_corpus.py.
     with open(OUT / "expected.json", "w") as fh:
         json.dump(dict(t0=T0, messages=expected(items)), fh, separators=(",", ":"))
     total = sum(p.stat().st_size for p in OUT.rglob("*") if p.is_file())

@@ -149,3 +149,136 @@ fn not_a_bag_and_missing_files() {
     let e = bag::open(dir.path()).err().unwrap().to_string();
     assert!(e.contains("gone.db3"), "{e}");
 }
+
+/// What one file of `testdata/bad/` must produce when read through the library.
+enum Want {
+    /// Opening or reading fails with an error naming the file and containing this text.
+    Error(&'static str),
+    /// Every message reads; `warning` (if any) is among the source's warnings, and decoding
+    /// the messages as their topics' types fails with `decode` (if any) for at least one.
+    Reads {
+        warning: Option<&'static str>,
+        decode: Option<&'static str>,
+    },
+}
+
+/// Each file's expected outcome; the files are written by `scripts/make_bad_corpus.py`.
+const BAD_CORPUS: &[(&str, Want)] = &[
+    ("absurd_chunk_size.bag", Want::Error("claims 4294967280 uncompressed bytes")),
+    ("absurd_chunk_size.mcap", Want::Error("claims 1099511627776 uncompressed bytes")),
+    (
+        "absurd_record_length_no_footer.mcap",
+        Want::Reads { warning: Some("damaged MCAP tail at byte"), decode: None },
+    ),
+    (
+        "absurd_string_length.mcap",
+        Want::Reads { warning: Some("MCAP summary unreadable"), decode: None },
+    ),
+    (
+        "bad_messages.mcap",
+        Want::Reads { warning: None, decode: Some("point_num 41 disagrees") },
+    ),
+    ("corrupt_chunk.mcap", Want::Error("corrupt chunk at byte 44")),
+    ("empty_topics.mcap", Want::Reads { warning: None, decode: None }),
+    (
+        "imu_payload_on_lidar_topic.mcap",
+        Want::Reads { warning: None, decode: Some("topic /velodyne_points at 17") },
+    ),
+    ("imu_type_on_lidar_topic.mcap", Want::Reads { warning: None, decode: None }),
+    (
+        "mcap_cut_at_record_boundary.mcap",
+        Want::Reads { warning: Some("no data-end or footer record"), decode: None },
+    ),
+    ("mcap_cut_in_magic.mcap", Want::Error("not an MCAP file (bad magic at byte 0)")),
+    (
+        "mcap_cut_in_summary.mcap",
+        Want::Reads { warning: Some("MCAP summary unreadable"), decode: None },
+    ),
+    (
+        "mcap_cut_inside_chunk.mcap",
+        Want::Reads { warning: Some("record runs past the end of the file"), decode: None },
+    ),
+    ("mcap_flipped_bytes.mcap", Want::Error("corrupt chunk at byte")),
+    ("no_imu.mcap", Want::Reads { warning: None, decode: None }),
+    ("ros1_absurd_header_length.bag", Want::Error("header length 4294967280 runs past byte")),
+    ("ros1_cut_at_record_boundary.bag", Want::Error("(truncated?)")),
+    ("ros1_cut_in_index.bag", Want::Error("runs past byte 39290")),
+    ("ros1_cut_inside_chunk.bag", Want::Error("(truncated?)")),
+    ("ros1_flipped_bytes.bag", Want::Error("chunk at byte")),
+    ("ros1_no_index.bag", Want::Error("bag has no index")),
+    (
+        "ros2_mcap_truncated",
+        Want::Reads { warning: Some("ros2_mcap.mcap: damaged MCAP tail at byte"), decode: None },
+    ),
+    ("sqlite_cut_at_page_boundary.db3", Want::Error("sqlite3")),
+    ("sqlite_cut_inside_page.db3", Want::Error("sqlite3")),
+    ("sqlite_empty_file.db3", Want::Error("sqlite3")),
+    ("sqlite_flipped_bytes.db3", Want::Error("sqlite3")),
+    ("wrong_compression.bag", Want::Error("unknown compression \"lz5\"")),
+];
+
+/// Every decode failure of every message, as the library error text (file, topic, time).
+fn decode_errors(path: &Path) -> Vec<String> {
+    let Ok(src) = bag::open(path) else {
+        return Vec::new();
+    };
+    let all: Vec<usize> = (0..src.topics().len()).collect();
+    let mut out = Vec::new();
+    for m in src.messages(&all).flatten() {
+        let t = &src.topics()[m.topic];
+        let r = match decode::MsgKind::from_type_name(&t.type_name) {
+            Some(decode::MsgKind::Imu) => {
+                decode::decode_imu(&m.data, &t.type_name, &t.encoding).map(|_| ())
+            }
+            Some(_) => {
+                decode::decode_lidar(&m.data, &t.type_name, &t.encoding, SensorId(0)).map(|_| ())
+            }
+            None => Ok(()),
+        };
+        if let Err(e) = r {
+            out.push(e.into_error(src.path(), &t.name, m.log_time).to_string());
+        }
+    }
+    out
+}
+
+#[test]
+fn every_file_in_the_bad_corpus_gives_its_expected_outcome() {
+    let dir = common::testdata("bad");
+    let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    on_disk.sort();
+    let listed: Vec<String> = BAD_CORPUS.iter().map(|(n, _)| n.to_string()).collect();
+    assert_eq!(on_disk, listed, "testdata/bad and BAD_CORPUS disagree");
+    for (name, want) in BAD_CORPUS {
+        let path = dir.join(name);
+        let got = std::panic::catch_unwind(|| read_all(&path))
+            .unwrap_or_else(|_| panic!("{name}: reading panicked"));
+        let decode = std::panic::catch_unwind(|| decode_errors(&path))
+            .unwrap_or_else(|_| panic!("{name}: decoding panicked"));
+        for e in &decode {
+            assert!(e.contains(&path.display().to_string()), "{name}: {e}");
+        }
+        match (want, got) {
+            (Want::Error(what), Err(e)) => {
+                assert!(e.contains(&path.display().to_string()), "{name}: {e}");
+                assert!(e.contains(what), "{name}: {e}");
+            }
+            (Want::Reads { warning, decode: d }, Ok((_, warnings))) => {
+                if let Some(w) = warning {
+                    assert!(warnings.iter().any(|x| x.contains(w)), "{name}: {warnings:?}");
+                } else {
+                    assert!(warnings.is_empty(), "{name}: {warnings:?}");
+                }
+                match d {
+                    Some(d) => assert!(decode.iter().any(|e| e.contains(d)), "{name}: {decode:?}"),
+                    None => assert!(decode.is_empty(), "{name}: {decode:?}"),
+                }
+            }
+            (Want::Error(what), Ok(r)) => panic!("{name}: read {r:?}, expected an error ({what})"),
+            (Want::Reads { .. }, Err(e)) => panic!("{name}: expected to read, got {e}"),
+        }
+    }
+}

@@ -332,11 +332,10 @@ fn linear_scan(
             warnings.push(damaged(&file, pos, "record header cut off"));
             break;
         };
-        let end = pos + 9 + len;
-        if end > file.len() {
+        let Some(end) = (pos + 9).checked_add(len).filter(|&e| e <= file.len()) else {
             warnings.push(damaged(&file, pos, "record runs past the end of the file"));
             break;
-        }
+        };
         if op == OP_FOOTER || op == OP_DATA_END {
             clean_end = true;
             break;

@@ -83,7 +83,12 @@ impl<'a> Messages<'a> {
         }
         let mut blocks: Vec<&Block> = blocks
             .iter()
-            .filter(|b| b.present.is_empty() || b.present.iter().any(|&t| wanted[t]))
+            .filter(|b| {
+                b.present.is_empty()
+                    || b.present
+                        .iter()
+                        .any(|&t| wanted.get(t).copied().unwrap_or(false))
+            })
             .collect();
         blocks.sort_by_key(|b| (b.start, b.file, b.key));
         if !wanted.iter().any(|w| *w) {

@@ -299,15 +299,18 @@ fn fallback_rig(source: &dyn MessageSource, dets: &[Detection], o: &RoleOverride
     let lidars = named
         .into_iter()
         .enumerate()
-        .map(|(i, (name, topic, kind))| LidarCalib {
-            id: SensorId(i as u8),
-            name,
-            topic,
-            kind,
-            time_offset_s: 0.0,
-            body_from_lidar: Pose::identity(),
+        .map(|(i, (name, topic, kind))| {
+            let id = u8::try_from(i).map_err(|_| Error::Input("more than 255 LiDARs".into()))?;
+            Ok(LidarCalib {
+                id: SensorId(id),
+                name,
+                topic,
+                kind,
+                time_offset_s: 0.0,
+                body_from_lidar: Pose::identity(),
+            })
         })
-        .collect();
+        .collect::<Result<Vec<_>>>()?;
     let imu = imu.map(|topic| {
         let rate = source
             .topic_index(&topic)

@@ -46,7 +46,7 @@ impl SensorStream {
     ) -> Result<SensorStream> {
         let source = super::open(path)?;
         for w in source.warnings() {
-            reporter.warn("bag", None, None, w.clone());
+            reporter.warn("bag", None, None, format!("{}: {w}", path.display()));
         }
         let resolved = resolve(source.as_ref(), rig, overrides)?;
         if resolved.rig_is_fallback {
@@ -59,10 +59,12 @@ impl SensorStream {
         }
         let mut targets = vec![None; source.topics().len()];
         for &(id, t, _) in &resolved.lidar_topics {
-            targets[t] = Some(Target::Lidar(id));
+            if let Some(slot) = targets.get_mut(t) {
+                *slot = Some(Target::Lidar(id));
+            }
         }
-        if let Some(t) = resolved.imu_topic {
-            targets[t] = Some(Target::Imu);
+        if let Some(slot) = resolved.imu_topic.and_then(|t| targets.get_mut(t)) {
+            *slot = Some(Target::Imu);
         }
         Ok(SensorStream {
             source,
@@ -106,8 +108,17 @@ impl SensorStream {
         if imu.accel_unit != AccelUnit::Auto {
             return Ok(imu.accel_unit);
         }
-        let topic = self.resolved.imu_topic.unwrap_or(0);
-        let info = &self.source.topics()[topic];
+        let info = self
+            .resolved
+            .imu_topic
+            .and_then(|t| Some((t, self.source.topics().get(t)?)));
+        let Some((topic, info)) = info else {
+            return Err(Error::Input(format!(
+                "{}: the rig's IMU topic {} is not in the bag",
+                self.source.path().display(),
+                imu.topic
+            )));
+        };
         let mut got = Vec::new();
         for m in self.source.messages(&[topic]).take(samples) {
             let m = m?;
@@ -136,7 +147,7 @@ pub struct SensorIter<'a> {
 
 impl SensorIter<'_> {
     fn decode(&mut self, m: &RawMessage) -> Option<SensorMsg> {
-        let info = &self.stream.source.topics()[m.topic];
+        let info = self.stream.source.topics().get(m.topic)?;
         let target = self.stream.targets.get(m.topic).copied().flatten()?;
         let out = match target {
             Target::Imu => decode::decode_imu(&m.data, &info.type_name, &info.encoding)
@@ -166,7 +177,11 @@ impl SensorIter<'_> {
     }
 
     fn check(&mut self, topic: usize, name: &str, stamp: Stamp, src: Option<TimeSource>) {
-        if let Some(prev) = self.last[topic].filter(|&p| stamp < p) {
+        let (Some(last), Some(warned)) = (self.last.get_mut(topic), self.warned_time.get_mut(topic))
+        else {
+            return;
+        };
+        if let Some(prev) = last.filter(|&p| stamp < p) {
             self.reporter.warn(
                 "time_backwards",
                 Some(name),
@@ -174,9 +189,9 @@ impl SensorIter<'_> {
                 format!("header stamp {stamp} is earlier than the previous {prev}"),
             );
         }
-        self.last[topic] = Some(stamp);
-        if src == Some(TimeSource::HeaderStamp) && !self.warned_time[topic] {
-            self.warned_time[topic] = true;
+        *last = Some(stamp);
+        if src == Some(TimeSource::HeaderStamp) && !*warned {
+            *warned = true;
             self.reporter.warn(
                 "no_point_time",
                 Some(name),

@@ -28,8 +28,11 @@ pub fn decode(mut r: WireReader<'_>, sensor: SensorId) -> DecodeResult<DecodedSc
             format!("point_num {point_num} disagrees with the {n} points in the message"),
         ));
     }
+    // Checked once here so that `base + offset_time` below cannot overflow for any point.
     let base = i64::try_from(timebase)
-        .map_err(|_| DecodeError::msg(format!("timebase {timebase} ns overflows")))?;
+        .ok()
+        .filter(|b| b.checked_add(i64::from(u32::MAX)).is_some())
+        .ok_or_else(|| DecodeError::msg(format!("timebase {timebase} ns overflows")))?;
     let mut points = Vec::with_capacity(n);
     let mut skipped = 0;
     for _ in 0..n {

@@ -357,8 +357,11 @@ fn point(l: &Layout, p: &[u8], stamp: Stamp, src: TimeSource) -> Option<LidarPoi
         return None;
     }
     let t = match (l.time, src) {
-        (Some((f, _)), TimeSource::RelativeNanos) => Stamp(stamp.0 + f.get(p) as i64),
-        (Some((f, _)), TimeSource::RelativeSeconds) => Stamp(stamp.0 + round_ns(f.get(p) * 1e9)),
+        // Saturating: a garbage time field gives an absurd time (caught by sync), not a panic.
+        (Some((f, _)), TimeSource::RelativeNanos) => Stamp(stamp.0.saturating_add(f.get(p) as i64)),
+        (Some((f, _)), TimeSource::RelativeSeconds) => {
+            Stamp(stamp.0.saturating_add(round_ns(f.get(p) * 1e9)))
+        }
         (Some((f, _)), TimeSource::AbsoluteNanos) => Stamp(round_ns(f.get(p))),
         (Some((f, _)), TimeSource::AbsoluteSeconds) => abs_secs_to_stamp(f.get(p)),
         _ => stamp,
@@ -378,14 +381,15 @@ pub fn field_names(r: WireReader<'_>) -> DecodeResult<Vec<String>> {
 
 /// Round half away from zero to i64, like `f64::round` (exact for |x| < 2^52) but without the
 /// libm call that `round` becomes on baseline x86-64, which dominated per-point time decoding.
+/// Out-of-range values saturate to `i64::MIN`/`i64::MAX` and NaN gives 0, as `f64 as i64`.
 #[inline(always)]
 pub fn round_ns(x: f64) -> i64 {
     let t = x as i64;
     let f = x - t as f64;
     if f >= 0.5 {
-        t + 1
+        t.saturating_add(1)
     } else if f <= -0.5 {
-        t - 1
+        t.saturating_sub(1)
     } else {
         t
     }

@@ -6,8 +6,6 @@ use super::rot::quaternion_matrix;
 use super::traj::{Se3, Trajectory};
 use crate::{Error, Result};
 use nalgebra::Vector3;
-use rosbag::{ChunkRecord, MessageRecord, RosBag};
-use std::collections::BTreeMap;
 use std::path::Path;
 
 /// How to find the pose inside a message of one of the supported types.
@@ -81,54 +79,47 @@ fn bag_error(path: &Path, message: String) -> Error {
     }
 }
 
-/// Reads the poses on `topic` of a ROS 1 bag.
+/// Reads the poses on `topic` of a ROS 1 bag. The bag goes through [`crate::bag::open`], whose
+/// structure checks (index position, chunk sizes) come before any chunk is decompressed, so a
+/// truncated or corrupt bag is an error naming the file, never a panic inside the `rosbag` crate.
 pub fn read_bag_topic(path: &Path, topic: &str) -> Result<Trajectory> {
-    let bag = RosBag::new(path).map_err(|e| Error::io(path, e))?;
-    let mut conns: BTreeMap<u32, Layout> = BTreeMap::new();
-    let mut msgs: Vec<(u64, usize, f64, Se3)> = Vec::new();
-    for record in bag.chunk_records() {
-        let record = record.map_err(|e| bag_error(path, e.to_string()))?;
-        let ChunkRecord::Chunk(chunk) = record else {
-            continue;
-        };
-        for m in chunk.messages() {
-            match m.map_err(|e| bag_error(path, e.to_string()))? {
-                MessageRecord::Connection(c) if c.topic == topic => {
-                    let layout = layout_of(c.tp).ok_or_else(|| {
-                        bag_error(
-                            path,
-                            format!("topic {topic}: unsupported message type {}", c.tp),
-                        )
-                    })?;
-                    conns.insert(c.id, layout);
-                }
-                MessageRecord::MessageData(d) => {
-                    let Some(&layout) = conns.get(&d.conn_id) else {
-                        continue;
-                    };
-                    let (stamp, pose) = decode(d.data, layout).ok_or_else(|| Error::Decode {
-                        path: path.to_path_buf(),
-                        topic: topic.to_string(),
-                        time: crate::time::Stamp(i64::try_from(d.time).unwrap_or(i64::MAX)),
-                        message: "truncated pose message".to_string(),
-                    })?;
-                    msgs.push((d.time, msgs.len(), stamp, pose));
-                }
-                _ => {}
-            }
-        }
+    let source = crate::bag::open(path)?;
+    let Some(index) = source.topic_index(topic) else {
+        return Err(bag_error(
+            path,
+            format!("no messages for topic '{topic}' in bag"),
+        ));
+    };
+    let info = &source.topics()[index];
+    let layout = layout_of(&info.type_name).ok_or_else(|| {
+        bag_error(
+            path,
+            format!("topic {topic}: unsupported message type {}", info.type_name),
+        )
+    })?;
+    // Messages come in receive-time order (ties in file order), as bag readers replay.
+    let mut stamps = Vec::new();
+    let mut poses = Vec::new();
+    for m in source.messages(&[index]) {
+        let m = m?;
+        let (stamp, pose) = decode(&m.data, layout).ok_or_else(|| Error::Decode {
+            path: path.to_path_buf(),
+            topic: topic.to_string(),
+            time: m.log_time,
+            message: "truncated pose message".to_string(),
+        })?;
+        stamps.push(stamp);
+        poses.push(pose);
     }
-    if msgs.is_empty() {
+    if poses.is_empty() {
         return Err(bag_error(
             path,
             format!("no messages for topic '{topic}' in bag"),
         ));
     }
-    // Receive-time order (stable for equal times), as bag readers replay.
-    msgs.sort_by_key(|m| (m.0, m.1));
     Ok(Trajectory {
         name: format!("{}:{topic}", path.display()),
-        stamps_s: Some(msgs.iter().map(|m| m.2).collect()),
-        poses: msgs.into_iter().map(|m| m.3).collect(),
+        stamps_s: Some(stamps),
+        poses,
     })
 }

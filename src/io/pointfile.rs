@@ -58,12 +58,12 @@ fn type_size(t: &str) -> Option<usize> {
 fn read_float(rec: &[u8], off: usize, size: usize) -> Option<f64> {
     match size {
         4 => rec
-            .get(off..off + 4)?
+            .get(off..off.checked_add(4)?)?
             .try_into()
             .ok()
             .map(|b| f64::from(f32::from_le_bytes(b))),
         8 => rec
-            .get(off..off + 8)?
+            .get(off..off.checked_add(8)?)?
             .try_into()
             .ok()
             .map(f64::from_le_bytes),
@@ -79,7 +79,10 @@ fn unpack(
     stride: usize,
     xyz: [(usize, usize); 3],
 ) -> Result<Vec<Vector3<f64>>> {
-    if body.len() < n * stride {
+    if stride == 0 {
+        return Err(bad(path, "point records of 0 bytes"));
+    }
+    if n.checked_mul(stride).is_none_or(|need| body.len() < need) {
         return Err(bad(
             path,
             format!(
@@ -127,7 +130,9 @@ fn read_ply(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>> {
                 if let Some(k) = ["x", "y", "z"].iter().position(|a| a == name) {
                     xyz[k] = (stride, size);
                 }
-                stride += size;
+                stride = stride
+                    .checked_add(size)
+                    .ok_or_else(|| bad(path, "vertex record too large"))?;
             }
             _ => {}
         }
@@ -169,7 +174,10 @@ fn read_pcd(path: &Path, bytes: &[u8]) -> Result<Vec<Vector3<f64>>> {
         if let Some(k) = ["x", "y", "z"].iter().position(|a| a == name) {
             xyz[k] = (stride, size);
         }
-        stride += size * count;
+        stride = size
+            .checked_mul(count)
+            .and_then(|b| stride.checked_add(b))
+            .ok_or_else(|| bad(path, "SIZE * COUNT too large"))?;
     }
     if xyz.iter().any(|(o, _)| *o == usize::MAX) {
         return Err(bad(path, "PCD without x, y, z fields"));
