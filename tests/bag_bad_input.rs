@@ -164,57 +164,123 @@ enum Want {
 
 /// Each file's expected outcome; the files are written by `scripts/make_bad_corpus.py`.
 const BAD_CORPUS: &[(&str, Want)] = &[
-    ("absurd_chunk_size.bag", Want::Error("claims 4294967280 uncompressed bytes")),
-    ("absurd_chunk_size.mcap", Want::Error("claims 1099511627776 uncompressed bytes")),
+    (
+        "absurd_chunk_size.bag",
+        Want::Error("claims 4294967280 uncompressed bytes"),
+    ),
+    (
+        "absurd_chunk_size.mcap",
+        Want::Error("claims 1099511627776 uncompressed bytes"),
+    ),
     (
         "absurd_record_length_no_footer.mcap",
-        Want::Reads { warning: Some("damaged MCAP tail at byte"), decode: None },
+        Want::Reads {
+            warning: Some("damaged MCAP tail at byte"),
+            decode: None,
+        },
     ),
     (
         "absurd_string_length.mcap",
-        Want::Reads { warning: Some("MCAP summary unreadable"), decode: None },
+        Want::Reads {
+            warning: Some("MCAP summary unreadable"),
+            decode: None,
+        },
     ),
     (
         "bad_messages.mcap",
-        Want::Reads { warning: None, decode: Some("point_num 41 disagrees") },
+        Want::Reads {
+            warning: None,
+            decode: Some("point_num 41 disagrees"),
+        },
     ),
-    ("corrupt_chunk.mcap", Want::Error("corrupt chunk at byte 44")),
-    ("empty_topics.mcap", Want::Reads { warning: None, decode: None }),
+    (
+        "corrupt_chunk.mcap",
+        Want::Error("corrupt chunk at byte 44"),
+    ),
+    (
+        "empty_topics.mcap",
+        Want::Reads {
+            warning: None,
+            decode: None,
+        },
+    ),
     (
         "imu_payload_on_lidar_topic.mcap",
-        Want::Reads { warning: None, decode: Some("topic /velodyne_points at 17") },
+        Want::Reads {
+            warning: None,
+            decode: Some("topic /velodyne_points at 17"),
+        },
     ),
-    ("imu_type_on_lidar_topic.mcap", Want::Reads { warning: None, decode: None }),
+    (
+        "imu_type_on_lidar_topic.mcap",
+        Want::Reads {
+            warning: None,
+            decode: None,
+        },
+    ),
     (
         "mcap_cut_at_record_boundary.mcap",
-        Want::Reads { warning: Some("no data-end or footer record"), decode: None },
+        Want::Reads {
+            warning: Some("no data-end or footer record"),
+            decode: None,
+        },
     ),
-    ("mcap_cut_in_magic.mcap", Want::Error("not an MCAP file (bad magic at byte 0)")),
+    (
+        "mcap_cut_in_magic.mcap",
+        Want::Error("not an MCAP file (bad magic at byte 0)"),
+    ),
     (
         "mcap_cut_in_summary.mcap",
-        Want::Reads { warning: Some("MCAP summary unreadable"), decode: None },
+        Want::Reads {
+            warning: Some("MCAP summary unreadable"),
+            decode: None,
+        },
     ),
     (
         "mcap_cut_inside_chunk.mcap",
-        Want::Reads { warning: Some("record runs past the end of the file"), decode: None },
+        Want::Reads {
+            warning: Some("record runs past the end of the file"),
+            decode: None,
+        },
     ),
-    ("mcap_flipped_bytes.mcap", Want::Error("corrupt chunk at byte")),
-    ("no_imu.mcap", Want::Reads { warning: None, decode: None }),
-    ("ros1_absurd_header_length.bag", Want::Error("header length 4294967280 runs past byte")),
-    ("ros1_cut_at_record_boundary.bag", Want::Error("(truncated?)")),
+    (
+        "mcap_flipped_bytes.mcap",
+        Want::Error("corrupt chunk at byte"),
+    ),
+    (
+        "no_imu.mcap",
+        Want::Reads {
+            warning: None,
+            decode: None,
+        },
+    ),
+    (
+        "ros1_absurd_header_length.bag",
+        Want::Error("header length 4294967280 runs past byte"),
+    ),
+    (
+        "ros1_cut_at_record_boundary.bag",
+        Want::Error("(truncated?)"),
+    ),
     ("ros1_cut_in_index.bag", Want::Error("runs past byte 39290")),
     ("ros1_cut_inside_chunk.bag", Want::Error("(truncated?)")),
     ("ros1_flipped_bytes.bag", Want::Error("chunk at byte")),
     ("ros1_no_index.bag", Want::Error("bag has no index")),
     (
         "ros2_mcap_truncated",
-        Want::Reads { warning: Some("ros2_mcap.mcap: damaged MCAP tail at byte"), decode: None },
+        Want::Reads {
+            warning: Some("ros2_mcap.mcap: damaged MCAP tail at byte"),
+            decode: None,
+        },
     ),
     ("sqlite_cut_at_page_boundary.db3", Want::Error("sqlite3")),
     ("sqlite_cut_inside_page.db3", Want::Error("sqlite3")),
     ("sqlite_empty_file.db3", Want::Error("sqlite3")),
     ("sqlite_flipped_bytes.db3", Want::Error("sqlite3")),
-    ("wrong_compression.bag", Want::Error("unknown compression \"lz5\"")),
+    (
+        "wrong_compression.bag",
+        Want::Error("unknown compression \"lz5\""),
+    ),
 ];
 
 /// Every decode failure of every message, as the library error text (file, topic, time).
@@ -268,7 +334,10 @@ fn every_file_in_the_bad_corpus_gives_its_expected_outcome() {
             }
             (Want::Reads { warning, decode: d }, Ok((_, warnings))) => {
                 if let Some(w) = warning {
-                    assert!(warnings.iter().any(|x| x.contains(w)), "{name}: {warnings:?}");
+                    assert!(
+                        warnings.iter().any(|x| x.contains(w)),
+                        "{name}: {warnings:?}"
+                    );
                 } else {
                     assert!(warnings.is_empty(), "{name}: {warnings:?}");
                 }

@@ -21,7 +21,11 @@ fn mmslam(args: &[&str]) -> (i32, String, String) {
         .unwrap();
     let s = |b: Vec<u8>| String::from_utf8_lossy(&b).into_owned();
     // A panic exits 101; a signal (abort, OOM kill) has no code.
-    (out.status.code().unwrap_or(-1), s(out.stdout), s(out.stderr))
+    (
+        out.status.code().unwrap_or(-1),
+        s(out.stdout),
+        s(out.stderr),
+    )
 }
 
 /// What `mmslam run --rig testdata/tiny/rig.toml` must do with one bad file.
@@ -35,33 +39,101 @@ enum Run {
 /// (file, `topics` exits 0, what `run` does). The library-level expectations are in
 /// tests/bag_bad_input.rs; both tables must list every file of testdata/bad.
 const CASES: &[(&str, bool, Run)] = &[
-    ("absurd_chunk_size.bag", false, Run::Fails("claims 4294967280 uncompressed bytes")),
-    ("absurd_chunk_size.mcap", false, Run::Fails("claims 1099511627776 uncompressed bytes")),
-    ("absurd_record_length_no_footer.mcap", true, Run::Fails("damaged MCAP tail")),
-    ("absurd_string_length.mcap", true, Run::Fails("summary unreadable")),
+    (
+        "absurd_chunk_size.bag",
+        false,
+        Run::Fails("claims 4294967280 uncompressed bytes"),
+    ),
+    (
+        "absurd_chunk_size.mcap",
+        false,
+        Run::Fails("claims 1099511627776 uncompressed bytes"),
+    ),
+    (
+        "absurd_record_length_no_footer.mcap",
+        true,
+        Run::Fails("damaged MCAP tail"),
+    ),
+    (
+        "absurd_string_length.mcap",
+        true,
+        Run::Fails("summary unreadable"),
+    ),
     ("bad_messages.mcap", true, Run::Fails("no topic")),
-    ("corrupt_chunk.mcap", false, Run::Fails("corrupt chunk at byte 44")),
+    (
+        "corrupt_chunk.mcap",
+        false,
+        Run::Fails("corrupt chunk at byte 44"),
+    ),
     ("empty_topics.mcap", true, Run::Fails("no messages")),
-    ("imu_payload_on_lidar_topic.mcap", true, Run::Fails("/velodyne_points")),
-    ("imu_type_on_lidar_topic.mcap", true, Run::Fails("topic \"/velodyne_points\" has type")),
-    ("mcap_cut_at_record_boundary.mcap", true, Run::Fails("damaged MCAP tail")),
-    ("mcap_cut_in_magic.mcap", false, Run::Fails("not an MCAP file")),
-    ("mcap_cut_in_summary.mcap", true, Run::Fails("summary unreadable")),
-    ("mcap_cut_inside_chunk.mcap", true, Run::Fails("damaged MCAP tail")),
-    ("mcap_flipped_bytes.mcap", false, Run::Fails("corrupt chunk at byte")),
+    (
+        "imu_payload_on_lidar_topic.mcap",
+        true,
+        Run::Fails("/velodyne_points"),
+    ),
+    (
+        "imu_type_on_lidar_topic.mcap",
+        true,
+        Run::Fails("topic \"/velodyne_points\" has type"),
+    ),
+    (
+        "mcap_cut_at_record_boundary.mcap",
+        true,
+        Run::Fails("damaged MCAP tail"),
+    ),
+    (
+        "mcap_cut_in_magic.mcap",
+        false,
+        Run::Fails("not an MCAP file"),
+    ),
+    (
+        "mcap_cut_in_summary.mcap",
+        true,
+        Run::Fails("summary unreadable"),
+    ),
+    (
+        "mcap_cut_inside_chunk.mcap",
+        true,
+        Run::Fails("damaged MCAP tail"),
+    ),
+    (
+        "mcap_flipped_bytes.mcap",
+        false,
+        Run::Fails("corrupt chunk at byte"),
+    ),
     ("no_imu.mcap", true, Run::Fails("/livox/imu")),
-    ("ros1_absurd_header_length.bag", false, Run::Fails("header length 4294967280")),
-    ("ros1_cut_at_record_boundary.bag", false, Run::Fails("(truncated?)")),
+    (
+        "ros1_absurd_header_length.bag",
+        false,
+        Run::Fails("header length 4294967280"),
+    ),
+    (
+        "ros1_cut_at_record_boundary.bag",
+        false,
+        Run::Fails("(truncated?)"),
+    ),
     ("ros1_cut_in_index.bag", false, Run::Fails("runs past byte")),
-    ("ros1_cut_inside_chunk.bag", false, Run::Fails("(truncated?)")),
+    (
+        "ros1_cut_inside_chunk.bag",
+        false,
+        Run::Fails("(truncated?)"),
+    ),
     ("ros1_flipped_bytes.bag", false, Run::Fails("chunk at byte")),
     ("ros1_no_index.bag", false, Run::Fails("bag has no index")),
     ("ros2_mcap_truncated", true, Run::Fails("damaged MCAP tail")),
-    ("sqlite_cut_at_page_boundary.db3", false, Run::Fails("sqlite3")),
+    (
+        "sqlite_cut_at_page_boundary.db3",
+        false,
+        Run::Fails("sqlite3"),
+    ),
     ("sqlite_cut_inside_page.db3", false, Run::Fails("sqlite3")),
     ("sqlite_empty_file.db3", false, Run::Fails("sqlite3")),
     ("sqlite_flipped_bytes.db3", false, Run::Fails("sqlite3")),
-    ("wrong_compression.bag", false, Run::Fails("unknown compression \"lz5\"")),
+    (
+        "wrong_compression.bag",
+        false,
+        Run::Fails("unknown compression \"lz5\""),
+    ),
 ];
 
 fn files_in(dir: &Path) -> Vec<String> {
@@ -94,13 +166,24 @@ fn every_bad_file_through_topics_and_run() {
         }
         let out = scratch.join(name);
         let o = out.to_str().unwrap();
-        let args = ["run", p, "--out", o, "--rig", rig.to_str().unwrap(), "--max-sweeps", "4"];
+        let args = [
+            "run",
+            p,
+            "--out",
+            o,
+            "--rig",
+            rig.to_str().unwrap(),
+            "--max-sweeps",
+            "4",
+        ];
         let (code, _, err) = mmslam(&[&args[..], &["--no-timings", "--threads", "1"]].concat());
         let written = files_in(&out);
         match run {
             Run::Fails(what) => {
                 if code != 1 || !err.contains(p) || !err.contains(what) {
-                    failures.push(format!("run {name}: exit {code}, want 1 naming {what:?}: {err}"));
+                    failures.push(format!(
+                        "run {name}: exit {code}, want 1 naming {what:?}: {err}"
+                    ));
                 }
                 if !written.is_empty() {
                     failures.push(format!("run {name}: failed but left {written:?}"));
@@ -109,7 +192,9 @@ fn every_bad_file_through_topics_and_run() {
             Run::Warns(what) => {
                 let report = std::fs::read_to_string(out.join("run.json")).unwrap_or_default();
                 if code != 0 || !report.contains(what) {
-                    failures.push(format!("run {name}: exit {code}, want 0 and a warning {what:?}: {err}"));
+                    failures.push(format!(
+                        "run {name}: exit {code}, want 0 and a warning {what:?}: {err}"
+                    ));
                 }
                 let want = ["map.laz", "map.ply", "run.json", "trajectory.tum"];
                 if written != want {

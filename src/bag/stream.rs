@@ -177,7 +177,8 @@ impl SensorIter<'_> {
     }
 
     fn check(&mut self, topic: usize, name: &str, stamp: Stamp, src: Option<TimeSource>) {
-        let (Some(last), Some(warned)) = (self.last.get_mut(topic), self.warned_time.get_mut(topic))
+        let (Some(last), Some(warned)) =
+            (self.last.get_mut(topic), self.warned_time.get_mut(topic))
         else {
             return;
         };
