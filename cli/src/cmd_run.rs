@@ -78,6 +78,15 @@ pub fn run(args: &RunArgs) -> Result<()> {
         bar.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64);
     })?;
     bar.finish_and_clear();
+    if output.frames.is_empty() {
+        let topics: Vec<&str> = output.rig.lidars.iter().map(|l| l.topic.as_str()).collect();
+        anyhow::bail!(
+            "{}: no complete sweep from the LiDAR topics ({}): nothing to write into {}",
+            args.bag.display(),
+            topics.join(", "),
+            args.out.display()
+        );
+    }
     let written = mmslam::output::run::write_all(
         &args.out,
         &output,

@@ -44,9 +44,10 @@ const CASES: &[(&str, bool, Run)] = &[
         false,
         Run::Fails("claims 4294967280 uncompressed bytes"),
     ),
+    // `topics` reads the summary only, so chunk damage shows up in `run`
     (
         "absurd_chunk_size.mcap",
-        false,
+        true,
         Run::Fails("claims 1099511627776 uncompressed bytes"),
     ),
     (
@@ -57,15 +58,19 @@ const CASES: &[(&str, bool, Run)] = &[
     (
         "absurd_string_length.mcap",
         true,
-        Run::Fails("summary unreadable"),
+        Run::Warns("summary unreadable"),
     ),
     ("bad_messages.mcap", true, Run::Fails("no topic")),
     (
         "corrupt_chunk.mcap",
-        false,
+        true,
         Run::Fails("corrupt chunk at byte 44"),
     ),
-    ("empty_topics.mcap", true, Run::Fails("no messages")),
+    (
+        "empty_topics.mcap",
+        true,
+        Run::Fails("no topic \"/livox/imu\""),
+    ),
     (
         "imu_payload_on_lidar_topic.mcap",
         true,
@@ -89,18 +94,15 @@ const CASES: &[(&str, bool, Run)] = &[
     (
         "mcap_cut_in_summary.mcap",
         true,
-        Run::Fails("summary unreadable"),
+        Run::Warns("summary unreadable"),
     ),
     (
         "mcap_cut_inside_chunk.mcap",
         true,
         Run::Fails("damaged MCAP tail"),
     ),
-    (
-        "mcap_flipped_bytes.mcap",
-        false,
-        Run::Fails("corrupt chunk at byte"),
-    ),
+    // flipped bytes in point values: readable, the sweeps just do not match (verdict lost)
+    ("mcap_flipped_bytes.mcap", true, Run::Warns("lost")),
     ("no_imu.mcap", true, Run::Fails("/livox/imu")),
     (
         "ros1_absurd_header_length.bag",
@@ -118,7 +120,7 @@ const CASES: &[(&str, bool, Run)] = &[
         false,
         Run::Fails("(truncated?)"),
     ),
-    ("ros1_flipped_bytes.bag", false, Run::Fails("chunk at byte")),
+    ("ros1_flipped_bytes.bag", true, Run::Fails("chunk at byte")),
     ("ros1_no_index.bag", false, Run::Fails("bag has no index")),
     ("ros2_mcap_truncated", true, Run::Fails("damaged MCAP tail")),
     (
@@ -128,7 +130,7 @@ const CASES: &[(&str, bool, Run)] = &[
     ),
     ("sqlite_cut_inside_page.db3", false, Run::Fails("sqlite3")),
     ("sqlite_empty_file.db3", false, Run::Fails("sqlite3")),
-    ("sqlite_flipped_bytes.db3", false, Run::Fails("sqlite3")),
+    ("sqlite_flipped_bytes.db3", true, Run::Warns("lost")),
     (
         "wrong_compression.bag",
         false,
