@@ -462,15 +462,21 @@ fn keep_best<T>(v: &mut Vec<T>, cap: usize, cmp: impl Fn(&T, &T) -> std::cmp::Or
 mod tests {
     use super::*;
 
-    #[test]
-    fn closed_form_eigenvalues_match_nalgebra() {
-        let m = Matrix3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 0.01);
-        let mut want: Vec<f64> = nalgebra::SymmetricEigen::new(m)
+    /// nalgebra's eigenvalues of `m`, descending (the reference).
+    fn reference_eigenvalues(m: &Matrix3<f64>) -> Vec<f64> {
+        let mut want: Vec<f64> = nalgebra::SymmetricEigen::new(*m)
             .eigenvalues
             .iter()
             .copied()
             .collect();
         want.sort_by(|a, b| b.total_cmp(a));
+        want
+    }
+
+    #[test]
+    fn closed_form_eigenvalues_match_nalgebra() {
+        let m = Matrix3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 0.01);
+        let want = reference_eigenvalues(&m);
         let got = sym3_eigenvalues(&m);
         for (g, w) in got.iter().zip(&want) {
             assert!((g - w).abs() < 1e-12, "{got:?} vs {want:?}");
@@ -488,12 +494,7 @@ mod tests {
             let v =
                 Matrix3::from_fn(|i, j| unit() * if j == 0 { 1.0 } else { scale * (i + 1) as f64 });
             let m = v * v.transpose();
-            let mut want: Vec<f64> = nalgebra::SymmetricEigen::new(m)
-                .eigenvalues
-                .iter()
-                .copied()
-                .collect();
-            want.sort_by(|a, b| b.total_cmp(a));
+            let want = reference_eigenvalues(&m);
             let got = sym3_eigenvalues(&m);
             for (g, w) in got.iter().zip(&want) {
                 assert!((g - w).abs() < 1e-8 * want[0], "{m:?}: {got:?} vs {want:?}");
