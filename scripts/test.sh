@@ -42,6 +42,10 @@ step "cargo test"
 cargo test --release --workspace
 
 step "python tests"
+# The binary `cargo test --release --workspace` built; without this the Python tests would
+# build it again with another feature set.
+export MMSLAM_BIN="$PWD/${CARGO_TARGET_DIR:-target}/release/mmslam"
+case "${CARGO_TARGET_DIR:-}" in /*) MMSLAM_BIN="$CARGO_TARGET_DIR/release/mmslam" ;; esac
 set +e
 .venv/bin/python -m pytest -q scripts/tests
 rc=$?

@@ -38,7 +38,9 @@ def samples(tmp_path_factory):
     out = tmp_path_factory.mktemp("mmslam_samples")
     env = dict(os.environ, MMSLAM_SAMPLES_OUT=str(out))
     _cargo(
-        "test", "--release", "-q", "-p", "mmslam", "--test", "output_writers",
+        # --workspace: the same feature set as `cargo test --release --workspace`, so the
+        # build scripts/test.sh just made is reused instead of rebuilding the library.
+        "test", "--release", "-q", "--workspace", "--test", "output_writers",
         "write_samples_for_python", env=env,
     )
     return out
@@ -64,7 +66,7 @@ def _mmslam(*args):
     if exe:
         cmd = [exe, *args]
     else:
-        cmd = ["cargo", "run", "--release", "-q", "-p", "mmslam-cli", "--", *args]
+        cmd = ["cargo", "run", "--release", "-q", "-p", "mmslam-cli", "--", *args]  # slower
     return subprocess.run(cmd, cwd=REPO, check=True, capture_output=True, text=True)
 
 
