@@ -143,7 +143,8 @@ def main():
     (BAD / "ros1_cut_inside_chunk.bag").write_bytes(rb[:c2[0] + 8 + c2[2] + c2[3] // 2])
     index_pos = next(r for r in rr if r[1] == 0x07)[0]
     (BAD / "ros1_cut_in_index.bag").write_bytes(rb[:index_pos + 30])
-    # Message data inside the first chunk overwritten: the chunk's own record framing breaks.
+    # Bytes inside the first chunk overwritten (they land in the message definition text of the
+    # connection record the chunk repeats; the messages themselves are intact).
     c1 = rchunks[0]
     (BAD / "ros1_flipped_bytes.bag").write_bytes(flip(rb, c1[0] + 8 + c1[2] + 200, 48))
     # The first chunk's header length field claims 0xFFFFFFF0 bytes.

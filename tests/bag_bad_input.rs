@@ -269,7 +269,16 @@ const BAD_CORPUS: &[(&str, Want)] = &[
     ),
     ("ros1_cut_in_index.bag", Want::Error("runs past byte 39290")),
     ("ros1_cut_inside_chunk.bag", Want::Error("(truncated?)")),
-    ("ros1_flipped_bytes.bag", Want::Error("chunk at byte")),
+    // The flipped bytes land in the message definition text of the connection record the
+    // first chunk repeats, which the reader does not use (ROS 1 has no checksums); the
+    // `rosbag` crate used before rejected the chunk because that text was no longer UTF-8.
+    (
+        "ros1_flipped_bytes.bag",
+        Want::Reads {
+            warning: None,
+            decode: None,
+        },
+    ),
     ("ros1_no_index.bag", Want::Error("bag has no index")),
     (
         "ros2_mcap_truncated",

@@ -120,7 +120,9 @@ const CASES: &[(&str, bool, Run)] = &[
         false,
         Run::Fails("(truncated?)"),
     ),
-    ("ros1_flipped_bytes.bag", true, Run::Fails("chunk at byte")),
+    // flipped bytes in a message definition the reader does not use: the messages are intact;
+    // the fixture is too short for a good run (verdict lost), like the other readable ones
+    ("ros1_flipped_bytes.bag", true, Run::Warns("lost")),
     ("ros1_no_index.bag", false, Run::Fails("bag has no index")),
     ("ros2_mcap_truncated", true, Run::Fails("damaged MCAP tail")),
     (

@@ -1,26 +1,29 @@
-//! ROS 1 `.bag` files (format 2.0). The `rosbag` crate decompresses chunks (bz2, lz4) and walks
-//! their message records; the file structure (bag header, chunk headers, index data,
-//! connections, chunk infos) is checked here first with bounds-checked reads, because the crate
-//! trusts it: an index position past the end of a truncated file, or an absurd chunk `size`,
-//! would otherwise panic or allocate gigabytes inside the crate.
+//! ROS 1 `.bag` files (format 2.0), read with bounds-checked positioned reads: the bag header,
+//! chunk headers, index data, connections and chunk infos when the bag is opened, then one
+//! chunk at a time (decompressed with `bzip2` / `lz4`, its message records walked here). Nothing
+//! maps the file, so resident memory does not grow with the bag (the `rosbag` crate, used
+//! before, kept the whole mapped file resident: 638 MB of a 662 MB office bag).
 
 use super::file::RandomAccess;
 use super::merge::{Block, BlockLoader};
+use super::payload::Payload;
 use super::topics::TopicTable;
 use super::{BlockSource, Encoding, RawMessage, bag_err};
 use crate::error::Result;
 use crate::time::Stamp;
 use std::collections::BTreeMap;
+use std::io::Read;
 use std::path::Path;
 use std::sync::Arc;
 
 const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
+const OP_MSG_DATA: u8 = 0x02;
 const OP_BAG_HEADER: u8 = 0x03;
 const OP_INDEX_DATA: u8 = 0x04;
 const OP_CHUNK: u8 = 0x05;
 const OP_CHUNK_INFO: u8 = 0x06;
 const OP_CONNECTION: u8 = 0x07;
-/// Largest decompressed chunk accepted (the crate allocates the claimed size up front).
+/// Largest decompressed chunk accepted (the claimed size is allocated up front).
 const MAX_CHUNK_BYTES: u64 = 1 << 30;
 
 /// One record: header fields and where its data lies.
@@ -156,10 +159,8 @@ pub fn open(path: &Path) -> Result<BlockSource> {
         .iter()
         .filter_map(|(&c, &t)| remap.get(t).map(|&r| (c, r)))
         .collect();
-    let bag = rosbag::RosBag::new(path).map_err(|e| bag_err(path, e.to_string()))?;
     let loader: Arc<dyn BlockLoader> = Arc::new(Ros1Loader {
-        path: path.to_path_buf(),
-        bag,
+        file: RandomAccess::open(path)?,
         conns: conn_final.clone(),
     });
     let blocks = chunks
@@ -324,35 +325,124 @@ fn index_section(
 }
 
 struct Ros1Loader {
-    path: std::path::PathBuf,
-    bag: rosbag::RosBag,
+    file: RandomAccess,
     conns: BTreeMap<u32, usize>,
+}
+
+/// A chunk's records start with their header fields; only `op`, `conn` and `time` matter for
+/// a message (no per-record map).
+struct MsgHeader {
+    op: Option<u8>,
+    conn: Option<u32>,
+    time: Option<Stamp>,
+}
+
+fn msg_header(h: &[u8]) -> Option<MsgHeader> {
+    let mut out = MsgHeader {
+        op: None,
+        conn: None,
+        time: None,
+    };
+    let mut p = 0usize;
+    while p < h.len() {
+        let len = le_u32(h.get(p..)?) as usize;
+        let f = h.get(p + 4..(p + 4).checked_add(len)?)?;
+        let eq = f.iter().position(|&c| c == b'=')?;
+        let (name, value) = (&f[..eq], &f[eq + 1..]);
+        match name {
+            b"op" => out.op = value.first().copied(),
+            b"conn" if value.len() >= 4 => out.conn = Some(le_u32(value)),
+            b"time" if value.len() >= 8 => out.time = Some(ros_time(value)),
+            _ => {}
+        }
+        p += 4 + len;
+    }
+    Some(out)
+}
+
+impl Ros1Loader {
+    /// The chunk record at `key`, decompressed (its structure was checked by `check_chunk`
+    /// when the bag was opened; the claimed size is checked again against what came out).
+    fn chunk_bytes(&self, key: u64) -> Result<Vec<u8>> {
+        let rec = record_at(&self.file, key, self.file.len())?;
+        let bad = |why: String| bag_err(self.file.path(), format!("chunk at byte {key}: {why}"));
+        if rec.op() != Some(OP_CHUNK) {
+            return Err(bad("not a chunk".into()));
+        }
+        check_chunk(&self.file, &rec, key)?;
+        let comp = rec.str("compression").unwrap_or_default();
+        let size = rec.u32("size").unwrap_or(0) as usize;
+        let stored = self.file.read(rec.data_off, rec.data_len, "chunk data")?;
+        let out = match comp.as_str() {
+            "none" => stored,
+            "bz2" => {
+                let mut out = Vec::with_capacity(size);
+                let mut dec = bzip2::read::BzDecoder::new(stored.as_slice());
+                // One byte past the claim, so a stream longer than its header says is caught.
+                (&mut dec)
+                    .take(size as u64 + 1)
+                    .read_to_end(&mut out)
+                    .map_err(|e| bad(format!("corrupt bz2 data: {e}")))?;
+                out
+            }
+            "lz4" => {
+                let mut out = Vec::with_capacity(size);
+                let mut dec = lz4::Decoder::new(stored.as_slice())
+                    .map_err(|e| bad(format!("corrupt lz4 data: {e}")))?;
+                (&mut dec)
+                    .take(size as u64 + 1)
+                    .read_to_end(&mut out)
+                    .map_err(|e| bad(format!("corrupt lz4 data: {e}")))?;
+                out
+            }
+            other => return Err(bad(format!("unknown compression {other:?}"))),
+        };
+        if out.len() != size {
+            return Err(bad(format!(
+                "decompressed to {} bytes but its header says {size} ({comp})",
+                out.len()
+            )));
+        }
+        Ok(out)
+    }
 }
 
 impl BlockLoader for Ros1Loader {
     fn load(&self, key: u64, wanted: &[bool]) -> Result<Vec<RawMessage>> {
-        let err = |e: rosbag::Error| bag_err(&self.path, format!("chunk at byte {key}: {e}"));
-        let mut it = self.bag.chunk_records();
-        it.seek(key).map_err(err)?;
-        let chunk = match it.next() {
-            Some(Ok(rosbag::ChunkRecord::Chunk(c))) => c,
-            Some(Err(e)) => return Err(err(e)),
-            _ => return Err(bag_err(&self.path, format!("byte {key}: not a chunk"))),
+        let buf = Arc::new(self.chunk_bytes(key)?);
+        let corrupt = |p: usize, why: &str| {
+            bag_err(
+                self.file.path(),
+                format!("corrupt chunk at byte {key}: record at chunk offset {p}: {why}"),
+            )
         };
         let mut out = Vec::new();
-        for m in chunk.messages() {
-            if let rosbag::MessageRecord::MessageData(d) = m.map_err(err)? {
-                let Some(&topic) = self.conns.get(&d.conn_id) else {
-                    continue;
-                };
-                if wanted.get(topic).copied().unwrap_or(false) {
+        let mut p = 0usize;
+        while p < buf.len() {
+            let hlen = le_u32(buf.get(p..).unwrap_or(&[])) as usize;
+            let header = p
+                .checked_add(4 + hlen)
+                .and_then(|e| buf.get(p + 4..e))
+                .ok_or_else(|| corrupt(p, "header runs past the chunk"))?;
+            let data_at = p + 4 + hlen;
+            let dlen = le_u32(buf.get(data_at..).unwrap_or(&[])) as usize;
+            let data = data_at
+                .checked_add(4 + dlen)
+                .filter(|&e| e <= buf.len())
+                .map(|e| data_at + 4..e)
+                .ok_or_else(|| corrupt(p, "data runs past the chunk"))?;
+            let h = msg_header(header).ok_or_else(|| corrupt(p, "malformed header fields"))?;
+            if h.op == Some(OP_MSG_DATA) {
+                let topic = h.conn.and_then(|c| self.conns.get(&c).copied());
+                if let Some(topic) = topic.filter(|&t| wanted.get(t).copied().unwrap_or(false)) {
                     out.push(RawMessage {
                         topic,
-                        log_time: super::stamp_u64(d.time),
-                        data: d.data.to_vec().into(),
+                        log_time: h.time.ok_or_else(|| corrupt(p, "message without time"))?,
+                        data: Payload::shared(&buf, data.clone()),
                     });
                 }
             }
+            p = data.end;
         }
         Ok(out)
     }

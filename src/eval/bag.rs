@@ -81,7 +81,7 @@ fn bag_error(path: &Path, message: String) -> Error {
 
 /// Reads the poses on `topic` of a ROS 1 bag. The bag goes through [`crate::bag::open`], whose
 /// structure checks (index position, chunk sizes) come before any chunk is decompressed, so a
-/// truncated or corrupt bag is an error naming the file, never a panic inside the `rosbag` crate.
+/// truncated or corrupt bag is an error naming the file, never a panic.
 pub fn read_bag_topic(path: &Path, topic: &str) -> Result<Trajectory> {
     let source = crate::bag::open(path)?;
     let Some(index) = source.topic_index(topic) else {
