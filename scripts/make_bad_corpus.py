@@ -23,7 +23,8 @@ from mcap.writer import CompressionType, Writer as McapWriter
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import gen_fixtures as gf  # noqa: E402
 
-TD = Path(__file__).resolve().parent.parent / "testdata"
+ROOT = Path(__file__).resolve().parent.parent
+TD = ROOT / "testdata"
 BAD = TD / "bad"
 FIX = TD / "fixtures"
 
@@ -189,6 +190,10 @@ def main():
     write_mcap(BAD / "empty_topics.mcap", [], topics)
     # No IMU at all.
     write_mcap(BAD / "no_imu.mcap", [m for m in head if m[0] != "/livox/imu"])
+
+    # Inputs the fuzzers found (fuzz/regressions), kept as they were found, prefixed fuzz_.
+    for f in sorted((ROOT / "fuzz" / "regressions").glob("*")):
+        shutil.copy(f, BAD / f"fuzz_{f.name}")
 
     total = sum(p.stat().st_size for p in BAD.rglob("*") if p.is_file())
     print(f"wrote {BAD}: {sum(1 for p in BAD.rglob('*') if p.is_file())} files, {total} bytes")

@@ -204,6 +204,12 @@ const BAD_CORPUS: &[(&str, Want)] = &[
             decode: None,
         },
     ),
+    // Found by the mcap fuzz target: a chunk record claiming 2^50 bytes made the mcap crate's
+    // chunk reader reserve them (process abort); the damaged chunk's CRC now stops it first.
+    (
+        "fuzz_mcap_record_claims_2p50_bytes.mcap",
+        Want::Error("CRC-32 mismatch"),
+    ),
     (
         "imu_payload_on_lidar_topic.mcap",
         Want::Reads {
@@ -244,13 +250,10 @@ const BAD_CORPUS: &[(&str, Want)] = &[
         },
     ),
     // The flipped bytes land in message payloads (point values) of an uncompressed chunk:
-    // nothing to detect without the (unchecked) chunk CRCs; docs/robustness.md lists this.
+    // the chunk's CRC-32 no longer matches.
     (
         "mcap_flipped_bytes.mcap",
-        Want::Reads {
-            warning: None,
-            decode: None,
-        },
+        Want::Error("corrupt chunk at byte 46 (compression \"\"): CRC-32 mismatch"),
     ),
     (
         "no_imu.mcap",

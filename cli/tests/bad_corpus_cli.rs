@@ -72,6 +72,11 @@ const CASES: &[(&str, bool, Run)] = &[
         Run::Fails("no topic \"/livox/imu\""),
     ),
     (
+        "fuzz_mcap_record_claims_2p50_bytes.mcap",
+        false,
+        Run::Fails("CRC-32 mismatch"),
+    ),
+    (
         "imu_payload_on_lidar_topic.mcap",
         true,
         Run::Fails("/velodyne_points"),
@@ -101,8 +106,8 @@ const CASES: &[(&str, bool, Run)] = &[
         true,
         Run::Fails("damaged MCAP tail"),
     ),
-    // flipped bytes in point values: readable, the sweeps just do not match (verdict lost)
-    ("mcap_flipped_bytes.mcap", true, Run::Warns("lost")),
+    // flipped bytes in point values: the chunk CRC catches them when the chunk is read
+    ("mcap_flipped_bytes.mcap", true, Run::Fails("CRC-32 mismatch")),
     ("no_imu.mcap", true, Run::Fails("/livox/imu")),
     (
         "ros1_absurd_header_length.bag",

@@ -13,7 +13,9 @@ use super::{BlockSource, Encoding, Payload, RawMessage, bag_err, stamp_u64};
 use crate::error::Result;
 use crate::time::Stamp;
 use ::mcap::records::{ChunkHeader, Record};
+use std::borrow::Cow;
 use std::collections::BTreeMap;
+use std::io::Read;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -466,10 +468,11 @@ fn scan_chunk(
     ch: &mut Channels,
     table: &mut TopicTable,
 ) -> Result<Option<PreBlock>> {
-    check_chunk(file, header, pos)?;
+    let buf = chunk_bytes(file, header, data, pos)?;
     let mut first: Option<Stamp> = None;
     let mut present = Vec::new();
-    for_each_chunk_record(file, header, data, pos, |rec| {
+    walk_records(file, &buf, pos, |_, op, body| {
+        let rec = parse(file, op, body, pos)?;
         if let Record::Message { header: m, .. } = &rec {
             if let Some(&topic) = ch.topics.get(&m.channel_id) {
                 let t = stamp_u64(m.log_time);
@@ -482,6 +485,7 @@ fn scan_chunk(
         } else {
             ch.add_record(&rec, table);
         }
+        Ok(())
     })?;
     present.sort_unstable();
     Ok(first.map(|start| PreBlock {
@@ -492,25 +496,91 @@ fn scan_chunk(
     }))
 }
 
-fn for_each_chunk_record(
+/// A chunk's records, decompressed and checked: what comes out must have the size the header
+/// claims and, when the writer stored one (non-zero), its CRC-32, so flipped bytes inside a
+/// chunk are an error naming the chunk rather than silently different points.
+fn chunk_bytes<'d>(
     file: &RandomAccess,
-    header: &ChunkHeader,
-    data: &[u8],
+    h: &ChunkHeader,
+    data: &'d [u8],
     pos: u64,
-    mut f: impl FnMut(Record<'_>),
-) -> Result<()> {
-    let err = |e: ::mcap::McapError| {
+) -> Result<Cow<'d, [u8]>> {
+    check_chunk(file, h, pos)?;
+    let corrupt = |why: String| {
         bag_err(
             file.path(),
             format!(
-                "corrupt chunk at byte {pos} (compression {:?}): {e}",
-                header.compression
+                "corrupt chunk at byte {pos} (compression {:?}): {why}",
+                h.compression
             ),
         )
     };
-    let reader = ::mcap::read::ChunkReader::new(header.clone(), data).map_err(err)?;
-    for rec in reader {
-        f(rec.map_err(err)?);
+    // `check_chunk` capped the claimed size at MAX_CHUNK_BYTES.
+    let size = h.uncompressed_size as usize;
+    let out = match h.compression.as_str() {
+        "" => Cow::Borrowed(data),
+        "zstd" => {
+            Cow::Owned(zstd::bulk::decompress(data, size).map_err(|e| corrupt(e.to_string()))?)
+        }
+        "lz4" => {
+            let mut out = Vec::with_capacity(size);
+            let mut dec = lz4::Decoder::new(data).map_err(|e| corrupt(e.to_string()))?;
+            // One byte past the claim, so a longer stream is caught below.
+            (&mut dec)
+                .take(h.uncompressed_size + 1)
+                .read_to_end(&mut out)
+                .map_err(|e| corrupt(e.to_string()))?;
+            Cow::Owned(out)
+        }
+        other => {
+            return Err(bag_err(
+                file.path(),
+                format!(
+                    "chunk at byte {pos} has unsupported compression {other:?} (expected none, zstd or lz4)"
+                ),
+            ));
+        }
+    };
+    if out.len() as u64 != h.uncompressed_size {
+        return Err(corrupt(format!(
+            "decompressed to {} bytes but its header says {}",
+            out.len(),
+            h.uncompressed_size
+        )));
+    }
+    if h.uncompressed_crc != 0 && crc32fast::hash(&out) != h.uncompressed_crc {
+        return Err(corrupt(
+            "CRC-32 mismatch: the chunk's bytes are damaged".into(),
+        ));
+    }
+    Ok(out)
+}
+
+/// Calls `f(offset, opcode, body)` for every record of decompressed chunk bytes, each length
+/// checked against the chunk first (the mcap crate's chunk reader reserves whatever length a
+/// record claims: a fuzzed 2^50-byte record aborted the process).
+fn walk_records<'b>(
+    file: &RandomAccess,
+    buf: &'b [u8],
+    pos: u64,
+    mut f: impl FnMut(usize, u8, &'b [u8]) -> Result<()>,
+) -> Result<()> {
+    let mut p = 0usize;
+    while p < buf.len() {
+        let rec = buf.get(p..p + 9).map(op_len).and_then(|(op, len)| {
+            let end = usize::try_from(len).ok()?.checked_add(p + 9)?;
+            Some((op, buf.get(p + 9..end)?))
+        });
+        let Some((op, body)) = rec else {
+            return Err(bag_err(
+                file.path(),
+                format!(
+                    "corrupt chunk at byte {pos}: record at chunk offset {p} runs past the chunk"
+                ),
+            ));
+        };
+        f(p, op, body)?;
+        p += 9 + body.len();
     }
     Ok(())
 }
@@ -536,47 +606,10 @@ impl McapLoader {
                 format!("byte {key}: not a chunk"),
             ));
         };
-        check_chunk(&self.file, &header, key)?;
+        let records = Arc::new(chunk_bytes(&self.file, &header, &data, key)?.into_owned());
         let mut out = Vec::new();
-        if let Some(records) = self.fast_decompress(&header, &data, key)? {
-            let records = Arc::new(records.into_owned());
-            self.messages_in(&records, key, wanted, &mut out)?;
-            return Ok(out);
-        }
-        for_each_chunk_record(&self.file, &header, &data, key, |rec| {
-            if let Record::Message { header: m, data } = rec
-                && let Some(topic) = self.keep(m.channel_id, wanted)
-            {
-                out.push(RawMessage {
-                    topic,
-                    log_time: stamp_u64(m.log_time),
-                    data: data.into_owned().into(),
-                });
-            }
-        })?;
+        self.messages_in(&records, key, wanted, &mut out)?;
         Ok(out)
-    }
-
-    /// Chunk records without the generic reader's per-record copies, for uncompressed and zstd
-    /// chunks (`None`: use the generic reader, e.g. for lz4).
-    fn fast_decompress<'d>(
-        &self,
-        h: &ChunkHeader,
-        data: &'d [u8],
-        key: u64,
-    ) -> Result<Option<std::borrow::Cow<'d, [u8]>>> {
-        match h.compression.as_str() {
-            "" => Ok(Some(std::borrow::Cow::Borrowed(data))),
-            "zstd" => zstd::bulk::decompress(data, h.uncompressed_size as usize)
-                .map(|v| Some(std::borrow::Cow::Owned(v)))
-                .map_err(|e| {
-                    bag_err(
-                        self.file.path(),
-                        format!("corrupt chunk at byte {key} (compression \"zstd\"): {e}"),
-                    )
-                }),
-            _ => Ok(None),
-        }
     }
 
     /// Message records of wanted topics in a decompressed chunk. A Message record body is
@@ -588,20 +621,7 @@ impl McapLoader {
         wanted: &[bool],
         out: &mut Vec<RawMessage>,
     ) -> Result<()> {
-        let mut p = 0usize;
-        while p + 9 <= buf.len() {
-            let (op, len) = op_len(&buf[p..]);
-            let body = usize::try_from(len)
-                .ok()
-                .and_then(|l| buf.get(p + 9..(p + 9).checked_add(l)?));
-            let Some(body) = body else {
-                return Err(bag_err(
-                    self.file.path(),
-                    format!(
-                        "corrupt chunk at byte {key}: record at chunk offset {p} runs past the chunk"
-                    ),
-                ));
-            };
+        walk_records(&self.file, buf, key, |p, op, body| {
             if op == OP_MESSAGE && body.len() >= 22 {
                 let chan = u16::from_le_bytes([body[0], body[1]]);
                 let mut t = [0u8; 8];
@@ -614,9 +634,8 @@ impl McapLoader {
                     });
                 }
             }
-            p += 9 + body.len();
-        }
-        Ok(())
+            Ok(())
+        })
     }
 
     fn load_plain(&self, key: u64, end: u64, wanted: &[bool]) -> Result<Vec<RawMessage>> {

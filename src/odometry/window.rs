@@ -10,7 +10,14 @@
 //! - the prior left by marginalizing the oldest keyframe (Schur complement, first-estimate
 //!   Jacobians: [`MarginalPriorFactor`] keeps its linearization point), or, while the first
 //!   keyframe is still in the window, priors on its pose (gauge), velocity (the start is still)
-//!   and bias (the initializer's estimate).
+//!   and bias (the initializer's estimate),
+//! - the world gravity vector as one more variable (`estimate_gravity`): its magnitude is the
+//!   rig's ([`GravityMagnitudeFactor`]), its direction starts at the initializer's (world z)
+//!   with a weak prior (`gravity_tilt_sigma_rad`). The initializer cannot tell a tilt from a
+//!   horizontal accelerometer bias at rest; with gravity fixed, the 1.5 degree tilt of the
+//!   simulator's office start leaves 0.26 m/s^2 that no body-frame bias explains once the
+//!   platform turns, and the window drifted metres after the first U-turn. The world frame stays
+//!   the first keyframe's pose (its prior); gravity need not be its -z.
 //!
 //! Which map the window matches against: a map of the keyframes that have *left* the window
 //! (inserted at their final, marginalized estimate), plus the very first keyframe (fixed by its
@@ -31,7 +38,8 @@ use crate::features::FeaturePoint;
 use crate::imu::{ImuMeasurement, ImuState, PreintParams, Preintegration};
 use crate::merge::MergedFrame;
 use crate::solver::factors::{
-    BiasRandomWalkFactor, ImuFactor, MarginalPriorFactor, PriorFactor, imu::ImuKeys,
+    BiasRandomWalkFactor, GravityMagnitudeFactor, ImuFactor, MarginalPriorFactor, PriorFactor,
+    imu::ImuKeys,
 };
 use crate::solver::{
     Factor, LmParams, Loss, MarginalParams, Problem, SolveReport, Value, VarId, marginalize,
@@ -99,6 +107,12 @@ pub struct WindowParams {
     /// Uncertainty of the initializer's gyro bias and of the (unknown) accel bias.
     pub first_gyro_bias_sigma_rad_s: f64,
     pub first_accel_bias_sigma_m_s2: f64,
+    /// Estimate the direction of gravity in the window (see module docs).
+    pub estimate_gravity: bool,
+    /// Prior on the gravity direction around the initializer's (rad, per axis).
+    pub gravity_tilt_sigma_rad: f64,
+    /// How closely the gravity variable keeps the rig's magnitude (m/s^2).
+    pub gravity_magnitude_sigma_m_s2: f64,
     pub preint: PreintParams,
     pub marginal: MarginalParams,
 }
@@ -118,6 +132,9 @@ impl Default for WindowParams {
             first_velocity_sigma_m_s: 0.02,
             first_gyro_bias_sigma_rad_s: 2e-3,
             first_accel_bias_sigma_m_s2: 0.1,
+            estimate_gravity: true,
+            gravity_tilt_sigma_rad: 0.05,
+            gravity_magnitude_sigma_m_s2: 1e-3,
             preint: PreintParams::default(),
             marginal: MarginalParams::default(),
         }
@@ -152,12 +169,16 @@ pub struct WindowReport {
     /// Standard deviations of the newest keyframe's bias `[gyro (rad/s); accel (m/s^2)]`
     /// from the window's information (`None` when it is singular).
     pub bias_sigma: Option<[f64; 6]>,
+    /// Angle between the estimated gravity and the initializer's (deg; 0 when not estimated).
+    pub gravity_tilt_deg: f64,
 }
 
 /// The sliding window (see module docs).
 pub struct SlidingWindow {
     params: WindowParams,
+    /// Current estimate of the world gravity vector, and the initializer's.
     gravity: Vector3<f64>,
+    gravity_initial: Vector3<f64>,
     noise: ImuNoise,
     keyframes: VecDeque<Keyframe>,
     /// `links[i]` preintegrates from `keyframes[i]` to `keyframes[i + 1]`.
@@ -177,6 +198,8 @@ fn vel_id(seq: u64) -> VarId {
 fn bias_id(seq: u64) -> VarId {
     VarId(3 * seq + 2)
 }
+/// The gravity variable (after every keyframe's, so it comes last in the solver's order).
+const GRAVITY_ID: VarId = VarId(u64::MAX);
 
 impl SlidingWindow {
     pub fn new(
@@ -188,6 +211,7 @@ impl SlidingWindow {
         SlidingWindow {
             params: params.clone(),
             gravity,
+            gravity_initial: gravity,
             noise,
             keyframes: VecDeque::new(),
             links: VecDeque::new(),
@@ -266,7 +290,7 @@ impl SlidingWindow {
             }
             p.add_variable(pose_id(j), Value::Pose(state.world_from_body));
             p.add_variable(vel_id(j), Value::Vec3(state.v_world));
-            self.add_imu_factor(&mut p, kf, j, &pre)?;
+            self.add_imu_factor(&mut p, kf, j, &pre, false)?;
             self.add_lidar_factor(
                 &mut p,
                 j,
@@ -284,6 +308,11 @@ impl SlidingWindow {
             }
         }
         Ok(Some(state))
+    }
+
+    /// The current estimate of the world gravity vector (m/s^2).
+    pub fn gravity(&self) -> Vector3<f64> {
+        self.gravity
     }
 
     /// The map the window matches against (keyframes that left the window).
@@ -363,6 +392,7 @@ impl SlidingWindow {
             repropagated: 0,
             marginalized: false,
             bias_sigma: None,
+            gravity_tilt_deg: 0.0,
         };
         if self.keyframes.len() < 2 {
             return Ok((report, None));
@@ -389,6 +419,7 @@ impl SlidingWindow {
         if let (Some(p), Some(kf)) = (&last, self.keyframes.back()) {
             report.bias_sigma = bias_sigma(p, bias_id(kf.seq))?;
         }
+        report.gravity_tilt_deg = self.gravity.angle(&self.gravity_initial).to_degrees();
         Ok((report, last))
     }
 
@@ -413,10 +444,34 @@ impl SlidingWindow {
             p.add_variable(vel_id(kf.seq), Value::Vec3(kf.state.v_world));
             p.add_variable(bias_id(kf.seq), Value::Bias(kf.state.bias));
         }
+        if self.params.estimate_gravity {
+            self.add_gravity(&mut p)?;
+        }
         self.add_priors(&mut p)?;
         self.add_imu(&mut p)?;
         let matches = self.add_lidar(&mut p, map)?;
         Ok((p, matches))
+    }
+
+    /// The gravity variable, its magnitude factor and the weak prior on its direction. Neither
+    /// factor touches a keyframe, so marginalization never folds them into the marginal prior:
+    /// each is counted once in every solve.
+    fn add_gravity(&self, p: &mut Problem) -> Result<()> {
+        let w = &self.params;
+        let g0 = self.gravity_initial.norm();
+        let bad = || Error::Config("window: gravity sigmas must be positive".into());
+        p.add_variable(GRAVITY_ID, Value::Vec3(self.gravity));
+        let magnitude = GravityMagnitudeFactor::new(GRAVITY_ID, g0, w.gravity_magnitude_sigma_m_s2)
+            .ok_or_else(bad)?;
+        let direction = PriorFactor::vec3(
+            GRAVITY_ID,
+            self.gravity_initial,
+            g0 * w.gravity_tilt_sigma_rad,
+        )
+        .ok_or_else(bad)?;
+        p.add_factor(Box::new(magnitude), None)?;
+        p.add_factor(Box::new(direction), None)?;
+        Ok(())
     }
 
     fn add_priors(&self, p: &mut Problem) -> Result<()> {
@@ -455,7 +510,7 @@ impl SlidingWindow {
     fn add_imu(&self, p: &mut Problem) -> Result<()> {
         let pairs = self.keyframes.iter().zip(self.keyframes.iter().skip(1));
         for ((a, b), pre) in pairs.zip(&self.links) {
-            self.add_imu_factor(p, a, b.seq, pre)?;
+            self.add_imu_factor(p, a, b.seq, pre, self.params.estimate_gravity)?;
             let rw =
                 BiasRandomWalkFactor::new(bias_id(a.seq), bias_id(b.seq), &self.noise, pre.dt_s())
                     .ok_or_else(|| {
@@ -466,13 +521,15 @@ impl SlidingWindow {
         Ok(())
     }
 
-    /// The IMU factor from keyframe `a` to the state with sequence number `j`.
+    /// The IMU factor from keyframe `a` to the state with sequence number `j`, with gravity the
+    /// window's variable or held at the current estimate.
     fn add_imu_factor(
         &self,
         p: &mut Problem,
         a: &Keyframe,
         j: u64,
         pre: &Preintegration,
+        gravity_variable: bool,
     ) -> Result<()> {
         let keys = ImuKeys {
             pose_i: pose_id(a.seq),
@@ -481,7 +538,12 @@ impl SlidingWindow {
             pose_j: pose_id(j),
             vel_j: vel_id(j),
         };
-        let imu = ImuFactor::new(keys, pre.clone(), self.gravity).ok_or_else(|| {
+        let imu = if gravity_variable {
+            ImuFactor::with_gravity(keys, pre.clone(), GRAVITY_ID)
+        } else {
+            ImuFactor::new(keys, pre.clone(), self.gravity)
+        };
+        let imu = imu.ok_or_else(|| {
             Error::Input(format!(
                 "window: empty IMU interval from the keyframe at {} to {}",
                 a.t,
@@ -529,6 +591,9 @@ impl SlidingWindow {
     }
 
     fn read_back(&mut self, p: &Problem) {
+        if let Some(Value::Vec3(g)) = p.value(GRAVITY_ID) {
+            self.gravity = *g;
+        }
         for kf in &mut self.keyframes {
             if let Some(Value::Pose(x)) = p.value(pose_id(kf.seq)) {
                 kf.state.world_from_body = *x;

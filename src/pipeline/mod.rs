@@ -316,6 +316,7 @@ impl<'a> Pipeline<'a> {
         )?;
         if let Some((t, state)) = window.latest() {
             self.motion.set_state(t, state);
+            self.motion.set_gravity(window.gravity());
             est.world_from_body = state.world_from_body;
             let keep_from = self.imu_since_keyframe.partition_point(|m| m.t < t);
             self.imu_since_keyframe.drain(..keep_from.saturating_sub(1));

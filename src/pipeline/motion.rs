@@ -108,6 +108,13 @@ impl MotionModel {
         }
     }
 
+    /// Replaces the world gravity vector (the sliding window estimates its direction).
+    pub fn set_gravity(&mut self, gravity: Vector3<f64>) {
+        if let MotionModel::Inertial(m) = self {
+            m.gravity = gravity;
+        }
+    }
+
     /// The state at the end of the last corrected sweep (inertial model only).
     pub fn state(&self) -> Option<(Stamp, ImuState)> {
         match self {

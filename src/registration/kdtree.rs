@@ -89,7 +89,13 @@ fn sorted(it: impl Iterator<Item = (u32, f64)>) -> Vec<Neighbor> {
             dist2: d,
         })
         .collect();
-    v.sort_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
+    let order =
+        |a: &Neighbor, b: &Neighbor| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index));
+    // kiddo's kNN results come nearest first already; sort only when a tie (or a radius
+    // query's unordered result) needs it.
+    if !v.is_sorted_by(|a, b| order(a, b).is_le()) {
+        v.sort_by(order);
+    }
     v
 }
 

@@ -72,6 +72,7 @@ fn all_factors() -> Vec<(Box<dyn Factor>, Vec<Value>)> {
         pose_j: d,
         vel_j: e,
     };
+    let imu_g = ImuFactor::with_gravity(keys, pre.clone(), VarId(6)).unwrap();
     let imu = ImuFactor::new(keys, pre, gravity_world(9.81)).unwrap();
     let (v0, v1) = (Vector3::new(0.5, -0.3, 0.1), Vector3::new(0.8, 0.2, -0.4));
     let info6 = DMatrix::from_fn(6, 6, |r, c| {
@@ -91,6 +92,21 @@ fn all_factors() -> Vec<(Box<dyn Factor>, Vec<Value>)> {
     )
     .unwrap();
     vec![
+        (
+            Box::new(imu_g),
+            vec![
+                Value::Pose(ta),
+                Value::Vec3(v0),
+                Value::Bias(b1),
+                Value::Pose(tb),
+                Value::Vec3(v1),
+                Value::Vec3(Vector3::new(0.3, -0.2, -9.7)),
+            ],
+        ),
+        (
+            Box::new(GravityMagnitudeFactor::new(a, 9.81, 0.01).unwrap()),
+            vec![Value::Vec3(Vector3::new(0.3, -0.2, -9.7))],
+        ),
         (
             Box::new(imu),
             vec![
@@ -156,7 +172,7 @@ fn all_factors() -> Vec<(Box<dyn Factor>, Vec<Value>)> {
 #[test]
 fn every_factor_jacobian_matches_central_differences() {
     let factors = all_factors();
-    assert_eq!(factors.len(), 9);
+    assert_eq!(factors.len(), 11);
     for (f, values) in &factors {
         let err = numeric::check_jacobians(f.as_ref(), values, 1e-6).unwrap();
         assert!(err < 1e-6, "{}: Jacobian error {err:e}", f.name());

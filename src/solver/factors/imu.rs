@@ -9,6 +9,12 @@
 //! - `r_v = R_i^T (v_j - v_i - g dt) - dv`
 //!
 //! whitened by `L^-1` with `L L^T` the preintegration covariance (same order).
+//!
+//! Gravity `g` (world frame) is either a constant ([`ImuFactor::new`]) or a sixth variable
+//! ([`ImuFactor::with_gravity`], a `Vec3`): the sliding window estimates it, because the
+//! initializer cannot tell a tilt from a horizontal accelerometer bias at rest, and a world
+//! frame tilted by 1.5 degrees leaves 0.26 m/s^2 of gravity that no body-frame bias explains once
+//! the platform turns.
 
 use super::{dyn_mat, sqrt_information};
 use crate::geom::lie::{exp_so3, hat, log_so3, right_jacobian_inv_so3, right_jacobian_so3};
@@ -19,7 +25,8 @@ use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, Vector3};
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct ImuFactor {
-    keys: [VarId; 5],
+    /// `[pose_i, vel_i, bias_i, pose_j, vel_j]`, then `gravity` when it is a variable.
+    keys: Vec<VarId>,
     preint: Preintegration,
     gravity: Vector3<f64>,
     sqrt_info: DMatrix<f64>,
@@ -39,7 +46,7 @@ impl ImuFactor {
     /// `None` when the preintegration covariance is not positive definite (an empty interval).
     pub fn new(keys: ImuKeys, preint: Preintegration, gravity: Vector3<f64>) -> Option<Self> {
         let sqrt_info = sqrt_information(&dyn_mat(preint.covariance()))?;
-        let k = [
+        let k = vec![
             keys.pose_i,
             keys.vel_i,
             keys.bias_i,
@@ -52,6 +59,17 @@ impl ImuFactor {
             gravity,
             sqrt_info,
         })
+    }
+
+    /// Like [`ImuFactor::new`], with the world gravity vector the variable `gravity` (`Vec3`).
+    pub fn with_gravity(keys: ImuKeys, preint: Preintegration, gravity: VarId) -> Option<Self> {
+        let mut f = Self::new(keys, preint, Vector3::zeros())?;
+        f.keys.push(gravity);
+        Some(f)
+    }
+
+    fn gravity_is_variable(&self) -> bool {
+        self.keys.len() == 6
     }
 
     pub fn preintegration(&self) -> &Preintegration {
@@ -71,13 +89,17 @@ impl Factor for ImuFactor {
         &self.keys
     }
     fn kinds(&self) -> Vec<VarKind> {
-        vec![
+        let mut k = vec![
             VarKind::Pose,
             VarKind::Vec3,
             VarKind::Bias,
             VarKind::Pose,
             VarKind::Vec3,
-        ]
+        ];
+        if self.gravity_is_variable() {
+            k.push(VarKind::Vec3);
+        }
+        k
     }
     fn dim(&self) -> usize {
         9
@@ -87,15 +109,25 @@ impl Factor for ImuFactor {
         let s = &self.sqrt_info;
         let (j_pose_i, j_vel_i) = self.jacobians_i(&st);
         let (j_pose_j, j_vel_j) = jacobians_j(&st);
+        let mut jacobians = vec![
+            s * dyn_mat(&j_pose_i),
+            s * dyn_mat(&j_vel_i),
+            s * dyn_mat(&self.jacobian_bias(&st)),
+            s * dyn_mat(&j_pose_j),
+            s * dyn_mat(&j_vel_j),
+        ];
+        if self.gravity_is_variable() {
+            // d e_p / d g = -R_i^T dt^2 / 2, d e_v / d g = -R_i^T dt.
+            let dt = self.preint.dt_s();
+            let mut jg = SMatrix::<f64, 9, 3>::zeros();
+            jg.fixed_view_mut::<3, 3>(3, 0)
+                .copy_from(&(-0.5 * dt * dt * st.ri_t));
+            jg.fixed_view_mut::<3, 3>(6, 0).copy_from(&(-dt * st.ri_t));
+            jacobians.push(s * dyn_mat(&jg));
+        }
         Some(Linearization {
             residual: s * DVector::from_column_slice(st.residual.as_slice()),
-            jacobians: vec![
-                s * dyn_mat(&j_pose_i),
-                s * dyn_mat(&j_vel_i),
-                s * dyn_mat(&self.jacobian_bias(&st)),
-                s * dyn_mat(&j_pose_j),
-                s * dyn_mat(&j_vel_j),
-            ],
+            jacobians,
         })
     }
     fn name(&self) -> &'static str {
@@ -123,7 +155,12 @@ impl ImuFactor {
         let bi = values.get(2)?.as_bias()?;
         let tj = values.get(3)?.as_pose()?;
         let vj = values.get(4)?.as_vec3()?;
-        let (dt, g) = (self.preint.dt_s(), &self.gravity);
+        let g = if self.gravity_is_variable() {
+            values.get(5)?.as_vec3()?
+        } else {
+            &self.gravity
+        };
+        let dt = self.preint.dt_s();
         let d = self.preint.correct(bi);
         let ri_t = ti.rotation.inverse().to_rotation_matrix().into_inner();
         let (pi, pj) = (ti.translation.vector, tj.translation.vector);

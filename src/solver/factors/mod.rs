@@ -3,6 +3,7 @@
 
 pub mod between;
 pub mod bias;
+pub mod gravity;
 pub mod imu;
 pub mod marginal_prior;
 pub mod point_to_line;
@@ -11,6 +12,7 @@ pub mod prior;
 
 pub use between::BetweenFactor;
 pub use bias::BiasRandomWalkFactor;
+pub use gravity::GravityMagnitudeFactor;
 pub use imu::ImuFactor;
 pub use marginal_prior::MarginalPriorFactor;
 pub use point_to_line::PointToLineFactor;
