@@ -107,7 +107,11 @@ const CASES: &[(&str, bool, Run)] = &[
         Run::Fails("damaged MCAP tail"),
     ),
     // flipped bytes in point values: the chunk CRC catches them when the chunk is read
-    ("mcap_flipped_bytes.mcap", true, Run::Fails("CRC-32 mismatch")),
+    (
+        "mcap_flipped_bytes.mcap",
+        true,
+        Run::Fails("CRC-32 mismatch"),
+    ),
     ("no_imu.mcap", true, Run::Fails("/livox/imu")),
     (
         "ros1_absurd_header_length.bag",
