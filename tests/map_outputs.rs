@@ -6,50 +6,16 @@
 
 mod common;
 
-use mmslam::bag::{RoleOverrides, SensorStream};
 use mmslam::calib::Rig;
 use mmslam::config::Config;
-use mmslam::output::run::{RunContext, write_all};
-use mmslam::pipeline::{RunOptions, run};
-use mmslam::report::Reporter;
 use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Runs tiny on `threads` threads into `dir`; returns every file of `dir` by name.
 fn outputs(threads: usize, per_sensor: bool, dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    let bag = common::testdata("tiny/tiny.mcap");
-    let rig = Rig::load(&common::testdata("tiny/rig.toml")).unwrap();
     let mut config = Config::load(&common::testdata("tiny/mmslam.toml")).unwrap();
     config.map.per_sensor = per_sensor;
-    let options = RunOptions::default();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
-    pool.install(|| {
-        let mut reporter = Reporter::new();
-        let stream =
-            SensorStream::open(&bag, Some(&rig), &RoleOverrides::default(), &mut reporter).unwrap();
-        let out = run(&stream, &config, &options, &mut reporter, &mut |_| {}).unwrap();
-        let ctx = RunContext {
-            input: &bag,
-            source: stream.source(),
-            config: &config,
-            options: &options,
-            reporter: &reporter,
-            with_timings: false,
-        };
-        let written = write_all(dir, &out, &ctx).unwrap();
-        assert!(written.iter().all(|p| p.exists()));
-    });
-    std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let p = e.unwrap().path();
-            let name = p.file_name().unwrap().to_string_lossy().into_owned();
-            (name, std::fs::read(&p).unwrap())
-        })
-        .collect()
+    common::run_tiny(&config, threads, dir).1
 }
 
 /// The `sensor` byte of every vertex of a PLY written by `output::ply`.

@@ -4,29 +4,10 @@
 //! in the `--out` directory.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-fn testdata(rel: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../testdata")
-        .join(rel)
-}
-
-fn mmslam(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_mmslam"))
-        .args(args)
-        .env("NO_COLOR", "1")
-        .output()
-        .unwrap();
-    let s = |b: Vec<u8>| String::from_utf8_lossy(&b).into_owned();
-    // A panic exits 101; a signal (abort, OOM kill) has no code.
-    (
-        out.status.code().unwrap_or(-1),
-        s(out.stdout),
-        s(out.stderr),
-    )
-}
+use common::{mmslam, testdata};
+use std::path::Path;
 
 /// What `mmslam run --rig testdata/tiny/rig.toml` must do with one bad file.
 enum Run {

@@ -1,23 +1,9 @@
 //! `mmslam topics` end to end: table, JSON, exit codes.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-fn testdata(rel: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../testdata")
-        .join(rel)
-}
-
-fn mmslam(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_mmslam"))
-        .args(args)
-        .output()
-        .unwrap();
-    let s = |b: Vec<u8>| String::from_utf8(b).unwrap();
-    (out.status.code().unwrap(), s(out.stdout), s(out.stderr))
-}
+use common::{mmslam, testdata};
 
 #[test]
 fn topics_json_lists_counts_rates_and_roles() {

@@ -2,15 +2,11 @@
 //! messages, the JSON keys and values, and the plot file.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn mmslam(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mmslam"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+use common::mmslam_output as mmslam;
+use std::path::{Path, PathBuf};
+use std::process::Output;
 
 fn text(o: &Output) -> (String, String) {
     (

@@ -63,7 +63,7 @@ fn point_stats(
     p: &Vector3<f64>,
     prm: &MapQualityParams,
 ) -> Option<(f64, f64, bool)> {
-    let nb = tree.radius(p, prm.radius_m);
+    let nb = tree.radius_unsorted(p, prm.radius_m);
     if nb.len() < prm.min_neighbors.max(4) {
         return None;
     }

@@ -38,3 +38,52 @@ pub fn realdata_file(rel: &str) -> Option<PathBuf> {
 }
 
 pub mod synth;
+
+/// Runs `testdata/tiny/tiny.mcap` (its rig) with `config` on a pool of `threads`, writes the
+/// outputs into `dir` and returns the run and every written file's bytes by name.
+pub fn run_tiny(
+    config: &mmslam::config::Config,
+    threads: usize,
+    dir: &std::path::Path,
+) -> (
+    mmslam::pipeline::RunOutput,
+    std::collections::BTreeMap<String, Vec<u8>>,
+) {
+    use mmslam::bag::{RoleOverrides, SensorStream};
+    use mmslam::output::run::{RunContext, write_all};
+    use mmslam::pipeline::{RunOptions, run};
+    use mmslam::report::Reporter;
+    let bag = testdata("tiny/tiny.mcap");
+    let rig = mmslam::calib::Rig::load(&testdata("tiny/rig.toml")).unwrap();
+    let options = RunOptions::default();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    let out = pool.install(|| {
+        let mut reporter = Reporter::new();
+        let stream =
+            SensorStream::open(&bag, Some(&rig), &RoleOverrides::default(), &mut reporter).unwrap();
+        let out = run(&stream, config, &options, &mut reporter, &mut |_| {}).unwrap();
+        let ctx = RunContext {
+            input: &bag,
+            source: stream.source(),
+            config,
+            options: &options,
+            reporter: &reporter,
+            with_timings: false,
+        };
+        let written = write_all(dir, &out, &ctx).unwrap();
+        assert!(written.iter().all(|p| p.exists()));
+        out
+    });
+    let files = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let p = e.unwrap().path();
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            (name, std::fs::read(&p).unwrap())
+        })
+        .collect();
+    (out, files)
+}
