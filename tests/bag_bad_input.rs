@@ -204,6 +204,12 @@ const BAD_CORPUS: &[(&str, Want)] = &[
             decode: None,
         },
     ),
+    // Found by the mcap fuzz target: a channel whose topic string claims 2.9 GB; the crate
+    // reserved it (an abort under a 1 GB address-space limit); now a length check first.
+    (
+        "fuzz_mcap_channel_topic_claims_2p9_gb.mcap",
+        Want::Error("MCAP record (opcode 0x04) at byte 537: a length field runs past the record"),
+    ),
     // Found by the mcap fuzz target: a chunk record claiming 2^50 bytes made the mcap crate's
     // chunk reader reserve them (process abort); the damaged chunk's CRC now stops it first.
     (

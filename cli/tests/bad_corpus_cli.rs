@@ -53,6 +53,11 @@ const CASES: &[(&str, bool, Run)] = &[
         Run::Fails("no topic \"/livox/imu\""),
     ),
     (
+        "fuzz_mcap_channel_topic_claims_2p9_gb.mcap",
+        false,
+        Run::Fails("a length field runs past the record"),
+    ),
+    (
         "fuzz_mcap_record_claims_2p50_bytes.mcap",
         false,
         Run::Fails("CRC-32 mismatch"),

@@ -153,6 +153,7 @@ pub(crate) fn scan(path: &Path, table: &mut TopicTable) -> Result<McapScan> {
 /// The summary via the sans-io reader (positioned reads, no whole-file mapping).
 fn read_summary(file: &RandomAccess) -> std::result::Result<Option<::mcap::Summary>, String> {
     use ::mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    check_summary_lengths(file)?;
     let mut reader =
         SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(file.len()));
     let mut pos = 0u64;
@@ -176,6 +177,44 @@ fn read_summary(file: &RandomAccess) -> std::result::Result<Option<::mcap::Summa
         }
     }
     Ok(reader.finish())
+}
+
+/// Walks the summary section (between the footer's `summary_start` and the footer) and checks
+/// every record's length fields before the crate's summary reader parses them.
+fn check_summary_lengths(file: &RandomAccess) -> std::result::Result<(), String> {
+    // Footer record (opcode, u64 length 20, summary_start, summary_offset_start, crc) + magic.
+    const FOOTER: u64 = 9 + 20;
+    let Some(footer_at) = file.len().checked_sub(FOOTER + MAGIC.len() as u64) else {
+        return Ok(());
+    };
+    let footer = file
+        .read(footer_at, FOOTER, "footer")
+        .map_err(|e| e.to_string())?;
+    let Some(start) = footer.get(9..17).and_then(|b| b.try_into().ok()) else {
+        return Ok(());
+    };
+    let mut pos = u64::from_le_bytes(start);
+    if footer.first() != Some(&OP_FOOTER) || pos == 0 {
+        return Ok(());
+    }
+    while pos < footer_at {
+        let (op, len) = record_header(file, pos)
+            .ok_or_else(|| format!("summary record at byte {pos} cut off"))?;
+        let end = (pos + 9)
+            .checked_add(len)
+            .filter(|&e| e <= footer_at)
+            .ok_or_else(|| format!("summary record at byte {pos} runs past the footer"))?;
+        let body = file
+            .read(pos + 9, len, "summary record")
+            .map_err(|e| e.to_string())?;
+        if !super::mcap_guard::fields_fit(op, &body) {
+            return Err(format!(
+                "summary record (opcode 0x{op:02x}) at byte {pos}: a length field runs past the record"
+            ));
+        }
+        pos = end;
+    }
+    Ok(())
 }
 
 /// Blocks from the chunk indexes; `None` (linear fallback) when an index points outside the
@@ -386,6 +425,14 @@ fn record_header(file: &RandomAccess, pos: u64) -> Option<(u8, u64)> {
 }
 
 fn parse<'a>(file: &RandomAccess, op: u8, body: &'a [u8], pos: u64) -> Result<Record<'a>> {
+    if !super::mcap_guard::fields_fit(op, body) {
+        return Err(bag_err(
+            file.path(),
+            format!(
+                "MCAP record (opcode 0x{op:02x}) at byte {pos}: a length field runs past the record"
+            ),
+        ));
+    }
     ::mcap::parse_record(op, body).map_err(|e| {
         bag_err(
             file.path(),

@@ -10,6 +10,7 @@
 
 mod file;
 pub mod mcap;
+mod mcap_guard;
 pub mod merge;
 mod payload;
 pub mod roles;
