@@ -96,6 +96,8 @@ impl SensorStream {
             reporter,
             last: vec![None; self.targets.len()],
             warned_time: vec![false; self.targets.len()],
+            ready: std::collections::VecDeque::new(),
+            pending_error: None,
         }
     }
 
@@ -136,6 +138,17 @@ impl SensorStream {
     }
 }
 
+/// Messages decoded per batch, in parallel; results are then taken in order, so the output
+/// (and every warning) is the same for any thread count.
+const DECODE_BATCH: usize = 16;
+
+/// One decoded message, or why it failed (library error text), before bookkeeping.
+struct Decoded {
+    topic: usize,
+    log_time: Stamp,
+    out: std::result::Result<(SensorMsg, Stamp, Option<TimeSource>), String>,
+}
+
 /// Iterator of [`SensorMsg`]; see [`SensorStream::iter`].
 pub struct SensorIter<'a> {
     stream: &'a SensorStream,
@@ -143,34 +156,74 @@ pub struct SensorIter<'a> {
     reporter: &'a mut Reporter,
     last: Vec<Option<Stamp>>,
     warned_time: Vec<bool>,
+    ready: std::collections::VecDeque<Decoded>,
+    /// A read error met while filling a batch, returned after the batch's messages.
+    pending_error: Option<Error>,
+}
+
+/// Decodes one message (no shared state, so batches decode in parallel).
+fn decode_one(
+    topics: &[super::TopicInfo],
+    targets: &[Option<Target>],
+    path: &Path,
+    m: &RawMessage,
+) -> Option<Decoded> {
+    let info = topics.get(m.topic)?;
+    let target = targets.get(m.topic).copied().flatten()?;
+    let out = match target {
+        Target::Imu => decode::decode_imu(&m.data, &info.type_name, &info.encoding)
+            .map(|s| (SensorMsg::Imu(s), s.t, None)),
+        Target::Lidar(id) => decode::decode_lidar(&m.data, &info.type_name, &info.encoding, id)
+            .map(|d| {
+                let t = d.scan.header_stamp;
+                (SensorMsg::Lidar(d.scan), t, Some(d.time_source))
+            }),
+    };
+    let out = out.map_err(|e| e.into_error(path, &info.name, m.log_time).to_string());
+    Some(Decoded {
+        topic: m.topic,
+        log_time: m.log_time,
+        out,
+    })
 }
 
 impl SensorIter<'_> {
-    fn decode(&mut self, m: &RawMessage) -> Option<SensorMsg> {
-        let info = self.stream.source.topics().get(m.topic)?;
-        let target = self.stream.targets.get(m.topic).copied().flatten()?;
-        let out = match target {
-            Target::Imu => decode::decode_imu(&m.data, &info.type_name, &info.encoding)
-                .map(|s| (SensorMsg::Imu(s), s.t, None)),
-            Target::Lidar(id) => decode::decode_lidar(&m.data, &info.type_name, &info.encoding, id)
-                .map(|d| {
-                    let t = d.scan.header_stamp;
-                    (SensorMsg::Lidar(d.scan), t, Some(d.time_source))
-                }),
-        };
-        match out {
+    /// Reads up to [`DECODE_BATCH`] messages and decodes them in parallel. `false` at the end.
+    fn refill(&mut self) -> bool {
+        use rayon::prelude::*;
+        let mut raw = Vec::with_capacity(DECODE_BATCH);
+        while raw.len() < DECODE_BATCH {
+            match self.messages.next() {
+                Some(Ok(m)) => raw.push(m),
+                Some(Err(e)) => {
+                    self.pending_error = Some(e);
+                    break;
+                }
+                None => break,
+            }
+        }
+        let (topics, targets) = (self.stream.source.topics(), &self.stream.targets[..]);
+        let path = self.stream.source.path();
+        let decoded: Vec<Option<Decoded>> = raw
+            .par_iter()
+            .map(|m| decode_one(topics, targets, path, m))
+            .collect();
+        self.ready.extend(decoded.into_iter().flatten());
+        !raw.is_empty()
+    }
+
+    /// Bookkeeping in message order: stamps going backwards, missing point times, decode
+    /// failures.
+    fn finish(&mut self, d: Decoded) -> Option<SensorMsg> {
+        let name = self.stream.source.topics().get(d.topic)?.name.clone();
+        match d.out {
             Ok((msg, stamp, src)) => {
-                self.check(m.topic, &info.name, stamp, src);
+                self.check(d.topic, &name, stamp, src);
                 Some(msg)
             }
-            Err(e) => {
-                let err = e.into_error(self.stream.source.path(), &info.name, m.log_time);
-                self.reporter.warn(
-                    "decode_failed",
-                    Some(&info.name),
-                    Some(m.log_time),
-                    err.to_string(),
-                );
+            Err(err) => {
+                self.reporter
+                    .warn("decode_failed", Some(&name), Some(d.log_time), err);
                 None
             }
         }
@@ -208,12 +261,17 @@ impl Iterator for SensorIter<'_> {
 
     fn next(&mut self) -> Option<Self::Item> {
         loop {
-            let m = match self.messages.next()? {
-                Ok(m) => m,
-                Err(e) => return Some(Err(e)),
-            };
-            if let Some(out) = self.decode(&m) {
-                return Some(Ok(out));
+            if let Some(d) = self.ready.pop_front() {
+                if let Some(out) = self.finish(d) {
+                    return Some(Ok(out));
+                }
+                continue;
+            }
+            if let Some(e) = self.pending_error.take() {
+                return Some(Err(e));
+            }
+            if !self.refill() && self.pending_error.is_none() {
+                return None;
             }
         }
     }
