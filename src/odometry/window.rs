@@ -54,7 +54,9 @@ use std::collections::VecDeque;
 #[serde(rename_all = "snake_case")]
 pub enum OdometryMode {
     /// Sliding window over keyframes (needs an IMU; falls back to `scan_to_map` without one).
-    /// Experimental: it diverged on the full corridor scenario (docs/estimator.md).
+    /// More accurate than `scan_to_map` on the office and street scenarios since it estimates
+    /// gravity, but it drifts on the degenerate corridor and costs 2-4x the CPU
+    /// (docs/estimator.md), so it is not the default.
     Window,
     /// Single-pose scan-to-map per sweep, IMU used for prediction and deskew. The default: the
     /// most accurate mode measured on the simulator scenarios (docs/benchmarks.md).
