@@ -26,22 +26,6 @@ use mmslam::pipeline::{RunOptions, RunOutput, run};
 use mmslam::report::Reporter;
 use std::path::PathBuf;
 
-/// `<$env or data/<default>>/<name>/` when it holds the bag and its ground truth.
-fn scenario_dir(env: &str, default: &str, name: &str) -> Option<PathBuf> {
-    let root = std::env::var(env)
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| common::repo_dir().join("data").join(default));
-    let dir = root.join(name);
-    let found = dir.join(format!("{name}.bag")).is_file() && dir.join("gt.tum").is_file();
-    if !found {
-        eprintln!(
-            "notice: no simulator scenario {} (see tests/loops_sim.rs)",
-            dir.display()
-        );
-    }
-    found.then_some(dir)
-}
-
 fn run_scenario(dir: &std::path::Path, name: &str, config: &Config, no_loops: bool) -> RunOutput {
     let rig = Rig::load(&dir.join("rig.toml")).unwrap();
     let mut rep = Reporter::new();
@@ -151,7 +135,7 @@ fn street_loop_ci_loops_are_true_and_cut_the_ate() {
         );
         return;
     }
-    let dir = scenario_dir("MMSLAM_SIM_CI", "sim-ci", "street_loop")
+    let dir = common::scenario_dir("MMSLAM_SIM_CI", "sim-ci", "street_loop")
         .expect("the --ci set was generated without street_loop (scripts/gen_scenarios.sh)");
     let (with, without, accepted) = acceptance(&dir, "street_loop", &street_loop_config());
     // A regression guard, not the acceptance (that is the full street and hall, the
@@ -180,7 +164,7 @@ fn street_loop_config() -> Config {
 #[test]
 #[ignore = "full scenario, minutes: cargo test --release --test loops_sim -- --ignored"]
 fn street_full_loops_are_true_and_halve_the_ate() {
-    let Some(dir) = scenario_dir("MMSLAM_SIM_FULL", "sim", "street") else {
+    let Some(dir) = common::scenario_dir("MMSLAM_SIM_FULL", "sim", "street") else {
         return;
     };
     assert_halved_or_2cm("street", acceptance(&dir, "street", &Config::default()));
@@ -189,7 +173,7 @@ fn street_full_loops_are_true_and_halve_the_ate() {
 #[test]
 #[ignore = "full scenario, minutes: cargo test --release --test loops_sim -- --ignored"]
 fn hall_full_loops_are_true_and_halve_the_ate() {
-    let Some(dir) = scenario_dir("MMSLAM_SIM_FULL", "sim", "hall") else {
+    let Some(dir) = common::scenario_dir("MMSLAM_SIM_FULL", "sim", "hall") else {
         return;
     };
     assert_halved_or_2cm("hall", acceptance(&dir, "hall", &Config::default()));

@@ -87,3 +87,19 @@ pub fn run_tiny(
         .collect();
     (out, files)
 }
+
+/// `<$env or data/<default>>/<name>/` when it holds the bag and its ground truth.
+pub fn scenario_dir(env: &str, default: &str, name: &str) -> Option<PathBuf> {
+    let root = std::env::var(env)
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| repo_dir().join("data").join(default));
+    let dir = root.join(name);
+    let found = dir.join(format!("{name}.bag")).is_file() && dir.join("gt.tum").is_file();
+    if !found {
+        eprintln!(
+            "notice: no simulator scenario {} (bash scripts/gen_scenarios.sh)",
+            dir.display()
+        );
+    }
+    found.then_some(dir)
+}
