@@ -176,7 +176,8 @@ fn digest(path: &Path) -> Result<(u64, String)> {
     }
     let mut hasher = blake3::Hasher::new();
     let mut total = 0u64;
-    let mut buf = vec![0u8; 1 << 20];
+    // Large reads hashed on all threads (BLAKE3's tree mode: the digest does not depend on it).
+    let mut buf = vec![0u8; 8 << 20];
     for f in &files {
         let mut file = std::fs::File::open(f).map_err(|e| Error::io(f, e))?;
         loop {
@@ -185,8 +186,38 @@ fn digest(path: &Path) -> Result<(u64, String)> {
                 break;
             }
             total += n as u64;
-            hasher.update(buf.get(..n).unwrap_or_default());
+            hasher.update_rayon(buf.get(..n).unwrap_or_default());
         }
     }
     Ok((total, hasher.finalize().to_hex().to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::digest;
+
+    #[test]
+    #[allow(clippy::unwrap_used)] // tests may unwrap
+    fn digest_is_plain_blake3_across_read_buffers() {
+        let dir = tempfile::tempdir().unwrap();
+        let empty = dir.path().join("empty.bin");
+        std::fs::write(&empty, b"").unwrap();
+        // The published BLAKE3 digest of the empty input.
+        let (n, hex) = digest(&empty).unwrap();
+        assert_eq!(n, 0);
+        assert_eq!(
+            hex,
+            "af1349b9f5f9a1a6a0404dea36dcc9499bcb25c9adc112b7cc9a93cae41f3262"
+        );
+        // Larger than one 8 MB read, not a multiple of it: the multi-threaded chunked digest
+        // equals the one-shot single-threaded hash.
+        let data: Vec<u8> = (0..(9u32 << 20) + 12345)
+            .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+            .collect();
+        let big = dir.path().join("big.bin");
+        std::fs::write(&big, &data).unwrap();
+        let (n, hex) = digest(&big).unwrap();
+        assert_eq!(n, data.len() as u64);
+        assert_eq!(hex, blake3::hash(&data).to_hex().to_string());
+    }
 }
