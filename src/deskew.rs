@@ -83,10 +83,10 @@ impl MotionTable {
     /// Constant velocity over `[start, end]`, given the body motion over the sweep
     /// (`start_from_end`: the end pose in the start frame).
     pub fn constant_velocity(start: Stamp, end: Stamp, start_from_end: &Pose, step_s: f64) -> Self {
-        let span = (end.0 - start.0).max(1) as f64;
+        let span = end.0.saturating_sub(start.0).max(1) as f64;
         let end_from_start = start_from_end.inverse();
         MotionTable::from_fn(start, end, step_s, |t| {
-            let s = (t.0 - start.0) as f64 / span;
+            let s = t.0.saturating_sub(start.0) as f64 / span;
             // Pose at t in the start frame, then into the end frame.
             end_from_start * interpolate(&Pose::identity(), start_from_end, s)
         })

@@ -290,7 +290,7 @@ impl Synchronizer {
         let Some(reference) = reference else {
             return;
         };
-        let behind = watermark.0 - reference.0;
+        let behind = watermark.0.saturating_sub(reference.0);
         let waiting = match self.primary {
             Some(_) => behind > dropout,
             None => true,

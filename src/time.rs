@@ -31,7 +31,9 @@ impl Stamp {
 
     /// `self - earlier` in seconds.
     pub fn secs_since(self, earlier: Stamp) -> f64 {
-        (self.0 - earlier.0) as f64 * 1e-9
+        // In i128: two stamps from a corrupt file can be i64::MAX apart and more (the
+        // ros2_sqlite fuzz target found an overflow here).
+        (i128::from(self.0) - i128::from(earlier.0)) as f64 * 1e-9
     }
 
     /// Shift by a duration in seconds.
@@ -59,6 +61,13 @@ impl serde::Serialize for Stamp {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn secs_since_does_not_overflow_on_extreme_stamps() {
+        let d = Stamp(i64::MAX).secs_since(Stamp(i64::MIN));
+        assert!((d - 18_446_744_073.709_553).abs() < 1e-3, "{d}");
+        assert!((Stamp(5).secs_since(Stamp(2)) - 3e-9).abs() < 1e-20);
+    }
 
     #[test]
     fn display_and_roundtrip() {

@@ -216,6 +216,12 @@ const BAD_CORPUS: &[(&str, Want)] = &[
         "fuzz_mcap_record_claims_2p50_bytes.mcap",
         Want::Error("CRC-32 mismatch"),
     ),
+    // Found by the ros2_sqlite fuzz target: message timestamps about 1e10 s apart; the topic
+    // rate computation overflowed i64 nanoseconds (a panic with debug assertions).
+    (
+        "fuzz_ros2_sqlite_stamps_overflow_span.db3",
+        Want::Error("sqlite3 reading messages: Invalid column type Text"),
+    ),
     (
         "imu_payload_on_lidar_topic.mcap",
         Want::Reads {

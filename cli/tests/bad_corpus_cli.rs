@@ -63,6 +63,11 @@ const CASES: &[(&str, bool, Run)] = &[
         Run::Fails("CRC-32 mismatch"),
     ),
     (
+        "fuzz_ros2_sqlite_stamps_overflow_span.db3",
+        true,
+        Run::Fails("no topic \"/livox/imu\""),
+    ),
+    (
         "imu_payload_on_lidar_topic.mcap",
         true,
         Run::Fails("/velodyne_points"),
