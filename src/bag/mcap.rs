@@ -9,13 +9,12 @@
 use super::file::RandomAccess;
 use super::merge::{Block, BlockLoader};
 use super::topics::TopicTable;
-use super::{BlockSource, Encoding, Payload, RawMessage, bag_err, stamp_u64};
+use super::{BlockSource, Encoding, Payload, RawMessage, bag_err, read_claimed, stamp_u64};
 use crate::error::Result;
 use crate::time::Stamp;
 use ::mcap::records::{ChunkHeader, Record};
 use std::borrow::Cow;
 use std::collections::BTreeMap;
-use std::io::Read;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -569,16 +568,11 @@ fn chunk_bytes<'d>(
         "zstd" => {
             Cow::Owned(zstd::bulk::decompress(data, size).map_err(|e| corrupt(e.to_string()))?)
         }
-        "lz4" => {
-            let mut out = Vec::with_capacity(size);
-            let mut dec = lz4::Decoder::new(data).map_err(|e| corrupt(e.to_string()))?;
-            // One byte past the claim, so a longer stream is caught below.
-            (&mut dec)
-                .take(h.uncompressed_size + 1)
-                .read_to_end(&mut out)
-                .map_err(|e| corrupt(e.to_string()))?;
-            Cow::Owned(out)
-        }
+        "lz4" => Cow::Owned(
+            lz4::Decoder::new(data)
+                .and_then(|dec| read_claimed(dec, h.uncompressed_size))
+                .map_err(|e| corrupt(e.to_string()))?,
+        ),
         other => {
             return Err(bag_err(
                 file.path(),

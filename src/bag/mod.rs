@@ -135,6 +135,16 @@ pub(crate) fn bag_err(path: &Path, message: impl Into<String>) -> Error {
 }
 
 /// Nanoseconds from an unsigned container time, saturating (no container writes times > 2262).
+/// Everything a decompressor yields, reading at most one byte past the `claimed` size so that
+/// a stream longer than its header says shows up as a size mismatch (the caller compares), and
+/// reserving no more than the claim (which the caller has capped).
+pub(crate) fn read_claimed(r: impl std::io::Read, claimed: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let mut out = Vec::with_capacity(usize::try_from(claimed).unwrap_or(0));
+    r.take(claimed.saturating_add(1)).read_to_end(&mut out)?;
+    Ok(out)
+}
+
 pub(crate) fn stamp_u64(t: u64) -> Stamp {
     Stamp(i64::try_from(t).unwrap_or(i64::MAX))
 }

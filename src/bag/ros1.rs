@@ -8,11 +8,10 @@ use super::file::RandomAccess;
 use super::merge::{Block, BlockLoader};
 use super::payload::Payload;
 use super::topics::TopicTable;
-use super::{BlockSource, Encoding, RawMessage, bag_err};
+use super::{BlockSource, Encoding, RawMessage, bag_err, read_claimed};
 use crate::error::Result;
 use crate::time::Stamp;
 use std::collections::BTreeMap;
-use std::io::Read;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -71,20 +70,26 @@ fn ros_time(b: &[u8]) -> Stamp {
     Stamp::from_sec_nsec(i64::from(sec.unwrap_or(0)), i64::from(nsec.unwrap_or(0)))
 }
 
-/// `name=value` fields of a record header (each prefixed by its u32 length).
-fn parse_fields(h: &[u8]) -> Option<BTreeMap<String, Vec<u8>>> {
-    let mut out = BTreeMap::new();
+/// Calls `f(name, value)` for each `name=value` field of a record header (each prefixed by its
+/// u32 length); `None` when the fields are malformed.
+fn for_each_field<'h>(h: &'h [u8], mut f: impl FnMut(&'h [u8], &'h [u8])) -> Option<()> {
     let mut p = 0usize;
     while p < h.len() {
         let len = u32::from_le_bytes(h.get(p..p + 4)?.try_into().ok()?) as usize;
-        let f = h.get(p + 4..(p + 4).checked_add(len)?)?;
-        let eq = f.iter().position(|&c| c == b'=')?;
-        out.insert(
-            String::from_utf8_lossy(&f[..eq]).into_owned(),
-            f[eq + 1..].to_vec(),
-        );
+        let field = h.get(p + 4..(p + 4).checked_add(len)?)?;
+        let eq = field.iter().position(|&c| c == b'=')?;
+        f(&field[..eq], &field[eq + 1..]);
         p += 4 + len;
     }
+    Some(())
+}
+
+/// The fields of a record header as a map.
+fn parse_fields(h: &[u8]) -> Option<BTreeMap<String, Vec<u8>>> {
+    let mut out = BTreeMap::new();
+    for_each_field(h, |name, value| {
+        out.insert(String::from_utf8_lossy(name).into_owned(), value.to_vec());
+    })?;
     Some(out)
 }
 
@@ -343,20 +348,12 @@ fn msg_header(h: &[u8]) -> Option<MsgHeader> {
         conn: None,
         time: None,
     };
-    let mut p = 0usize;
-    while p < h.len() {
-        let len = le_u32(h.get(p..)?) as usize;
-        let f = h.get(p + 4..(p + 4).checked_add(len)?)?;
-        let eq = f.iter().position(|&c| c == b'=')?;
-        let (name, value) = (&f[..eq], &f[eq + 1..]);
-        match name {
-            b"op" => out.op = value.first().copied(),
-            b"conn" if value.len() >= 4 => out.conn = Some(le_u32(value)),
-            b"time" if value.len() >= 8 => out.time = Some(ros_time(value)),
-            _ => {}
-        }
-        p += 4 + len;
-    }
+    for_each_field(h, |name, value| match name {
+        b"op" => out.op = value.first().copied(),
+        b"conn" if value.len() >= 4 => out.conn = Some(le_u32(value)),
+        b"time" if value.len() >= 8 => out.time = Some(ros_time(value)),
+        _ => {}
+    })?;
     Some(out)
 }
 
@@ -375,26 +372,11 @@ impl Ros1Loader {
         let stored = self.file.read(rec.data_off, rec.data_len, "chunk data")?;
         let out = match comp.as_str() {
             "none" => stored,
-            "bz2" => {
-                let mut out = Vec::with_capacity(size);
-                let mut dec = bzip2::read::BzDecoder::new(stored.as_slice());
-                // One byte past the claim, so a stream longer than its header says is caught.
-                (&mut dec)
-                    .take(size as u64 + 1)
-                    .read_to_end(&mut out)
-                    .map_err(|e| bad(format!("corrupt bz2 data: {e}")))?;
-                out
-            }
-            "lz4" => {
-                let mut out = Vec::with_capacity(size);
-                let mut dec = lz4::Decoder::new(stored.as_slice())
-                    .map_err(|e| bad(format!("corrupt lz4 data: {e}")))?;
-                (&mut dec)
-                    .take(size as u64 + 1)
-                    .read_to_end(&mut out)
-                    .map_err(|e| bad(format!("corrupt lz4 data: {e}")))?;
-                out
-            }
+            "bz2" => read_claimed(bzip2::read::BzDecoder::new(stored.as_slice()), size as u64)
+                .map_err(|e| bad(format!("corrupt bz2 data: {e}")))?,
+            "lz4" => lz4::Decoder::new(stored.as_slice())
+                .and_then(|dec| read_claimed(dec, size as u64))
+                .map_err(|e| bad(format!("corrupt lz4 data: {e}")))?,
             other => return Err(bad(format!("unknown compression {other:?}"))),
         };
         if out.len() != size {

@@ -215,15 +215,17 @@ impl SensorIter<'_> {
     /// Bookkeeping in message order: stamps going backwards, missing point times, decode
     /// failures.
     fn finish(&mut self, d: Decoded) -> Option<SensorMsg> {
-        let name = self.stream.source.topics().get(d.topic)?.name.clone();
+        // Through the stream reference (not `self`), so the name is borrowed, not copied.
+        let stream = self.stream;
+        let name = &stream.source.topics().get(d.topic)?.name;
         match d.out {
             Ok((msg, stamp, src)) => {
-                self.check(d.topic, &name, stamp, src);
+                self.check(d.topic, name, stamp, src);
                 Some(msg)
             }
             Err(err) => {
                 self.reporter
-                    .warn("decode_failed", Some(&name), Some(d.log_time), err);
+                    .warn("decode_failed", Some(name), Some(d.log_time), err);
                 None
             }
         }

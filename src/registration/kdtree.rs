@@ -80,34 +80,31 @@ impl KdTree {
             .execute();
         sorted(r.into_iter().map(|n| (n.item, n.distance)))
     }
-}
 
-impl KdTree {
     /// All points within `radius_m` (inclusive) in kiddo's traversal order: deterministic for a
     /// given tree and query, but not sorted. For sums over a neighbourhood, where the order
     /// only matters to rounding (sorting was a third of the map-quality measure's time).
     pub fn radius_unsorted(&self, q: &Vector3<f64>, radius_m: f64) -> Vec<Neighbor> {
-        self.tree
+        let r = self
+            .tree
             .query(&[q.x, q.y, q.z])
             .within::<SquaredEuclidean<f64>>(radius_m * radius_m)
             .unsorted()
-            .execute()
-            .into_iter()
-            .map(|n| Neighbor {
-                index: n.item as usize,
-                dist2: n.distance,
-            })
-            .collect()
+            .execute();
+        neighbors(r.into_iter().map(|n| (n.item, n.distance)))
     }
 }
 
+fn neighbors(it: impl Iterator<Item = (u32, f64)>) -> Vec<Neighbor> {
+    it.map(|(i, d)| Neighbor {
+        index: i as usize,
+        dist2: d,
+    })
+    .collect()
+}
+
 fn sorted(it: impl Iterator<Item = (u32, f64)>) -> Vec<Neighbor> {
-    let mut v: Vec<Neighbor> = it
-        .map(|(i, d)| Neighbor {
-            index: i as usize,
-            dist2: d,
-        })
-        .collect();
+    let mut v = neighbors(it);
     let order =
         |a: &Neighbor, b: &Neighbor| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index));
     // kiddo's kNN results come nearest first already; sort only when a tie (or a radius

@@ -91,32 +91,24 @@ fn all_factors() -> Vec<(Box<dyn Factor>, Vec<Value>)> {
         DVector::from_fn(7, |r, _| r as f64 * 0.1),
     )
     .unwrap();
+    let imu_values = vec![
+        Value::Pose(ta),
+        Value::Vec3(v0),
+        Value::Bias(b1),
+        Value::Pose(tb),
+        Value::Vec3(v1),
+    ];
+    // A gravity vector off the axis and off the nominal magnitude, so every Jacobian term acts.
+    let gravity = Value::Vec3(Vector3::new(0.3, -0.2, -9.7));
+    let mut imu_g_values = imu_values.clone();
+    imu_g_values.push(gravity);
     vec![
-        (
-            Box::new(imu_g),
-            vec![
-                Value::Pose(ta),
-                Value::Vec3(v0),
-                Value::Bias(b1),
-                Value::Pose(tb),
-                Value::Vec3(v1),
-                Value::Vec3(Vector3::new(0.3, -0.2, -9.7)),
-            ],
-        ),
+        (Box::new(imu_g), imu_g_values),
         (
             Box::new(GravityMagnitudeFactor::new(a, 9.81, 0.01).unwrap()),
-            vec![Value::Vec3(Vector3::new(0.3, -0.2, -9.7))],
+            vec![gravity],
         ),
-        (
-            Box::new(imu),
-            vec![
-                Value::Pose(ta),
-                Value::Vec3(v0),
-                Value::Bias(b1),
-                Value::Pose(tb),
-                Value::Vec3(v1),
-            ],
-        ),
+        (Box::new(imu), imu_values),
         (
             Box::new(BiasRandomWalkFactor::new(a, b, &noise(), 0.5).unwrap()),
             vec![Value::Bias(b0), Value::Bias(b1)],
