@@ -37,6 +37,9 @@ pub enum Error {
     /// Evaluation problem (association, degenerate alignment, ...).
     #[error("eval: {0}")]
     Eval(String),
+    /// A bug: a worker thread of the run panicked.
+    #[error("internal error: {0}")]
+    Internal(String),
 }
 
 impl Error {

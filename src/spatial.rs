@@ -111,12 +111,32 @@ fn sorted_eigen(centroid: Vector3<f64>, cov: Matrix3<f64>) -> Scatter {
     }
 }
 
+/// `x.floor() as i64` for every input (NaN gives 0, out-of-range values saturate, as `as`
+/// does), without the libm call that baseline x86-64 (no SSE4.1 rounding instruction) makes
+/// for `floor`: voxel keys are computed for every point of every sweep.
+#[inline]
+pub fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
+/// `x.ceil() as i64` for every input, like [`floor_i64`].
+#[inline]
+pub fn ceil_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) < x { t.saturating_add(1) } else { t }
+}
+
 /// Integer voxel key of a point for leaf size `leaf_m` (> 0).
 pub fn voxel_key(p: &Vector3<f64>, leaf_m: f64) -> [i64; 3] {
     [
-        (p.x / leaf_m).floor() as i64,
-        (p.y / leaf_m).floor() as i64,
-        (p.z / leaf_m).floor() as i64,
+        floor_i64(p.x / leaf_m),
+        floor_i64(p.y / leaf_m),
+        floor_i64(p.z / leaf_m),
     ]
 }
 
@@ -174,6 +194,43 @@ fn closest_to_mean<T>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_and_ceil_match_std_everywhere() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            -1e-300,
+            2.5e15 + 0.5,
+            -2.5e15 - 0.5,
+            9.2e18,
+            -9.2e18,
+            1e19,
+            -1e19,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            (1u64 << 63) as f64,
+            -((1u64 << 63) as f64),
+        ];
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        for _ in 0..10_000 {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            xs.push(((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2000.0);
+        }
+        for x in xs {
+            assert_eq!(floor_i64(x), x.floor() as i64, "floor {x}");
+            assert_eq!(ceil_i64(x), x.ceil() as i64, "ceil {x}");
+        }
+    }
 
     #[test]
     fn knn_returns_nearest_first() {

@@ -62,8 +62,8 @@ pub struct RawMessage {
     pub data: Payload,
 }
 
-/// A readable bag.
-pub trait MessageSource {
+/// A readable bag (shared with the reader thread of a run, hence `Send + Sync`).
+pub trait MessageSource: Send + Sync {
     /// The path that was opened (file or bag folder).
     fn path(&self) -> &Path;
     /// Container format, e.g. `mcap`, `ros1 bag`, `rosbag2 (sqlite3)`.

@@ -88,7 +88,9 @@ impl MomentGrid {
 
     fn key(&self, p: &Vector3<f64>, band: usize) -> [i32; 3] {
         let leaf = self.leaf(band);
-        [p.x, p.y, p.z].map(|c| (c / leaf).floor() as i32)
+        [p.x, p.y, p.z].map(|c| {
+            crate::spatial::floor_i64(c / leaf).clamp(i32::MIN.into(), i32::MAX.into()) as i32
+        })
     }
 
     /// Scatter eigenvalues (descending) of the plane neighbourhood of `p`, if it holds at least

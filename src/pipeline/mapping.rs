@@ -87,11 +87,7 @@ pub struct GlobalMap {
 }
 
 fn voxel_of(p: &[f64; 3], voxel_m: f64) -> [i64; 3] {
-    [
-        (p[0] / voxel_m).floor() as i64,
-        (p[1] / voxel_m).floor() as i64,
-        (p[2] / voxel_m).floor() as i64,
-    ]
+    p.map(|c| crate::spatial::floor_i64(c / voxel_m))
 }
 
 impl GlobalMap {

@@ -3,11 +3,13 @@
 //! scan-to-map odometry, keyframes and maps. Every stage is one call; the math lives in the
 //! stage modules.
 
+mod back_end;
 pub mod mapping;
 pub mod motion;
+mod reader;
 pub mod report;
 
-use crate::bag::{SensorMsg, SensorStream};
+use crate::bag::SensorStream;
 use crate::calib::{LidarCalib, Rig, SensorId};
 use crate::config::Config;
 use crate::decode::{self, ImuSample};
@@ -23,12 +25,14 @@ use crate::odometry::{
     LocalMap, OdometryMode, ScanToMapResult, SlidingWindow, WindowReport, scan_to_map,
 };
 use crate::report::Reporter;
-use crate::sync::{Sweep, Synchronizer};
+use crate::sync::Sweep;
 use crate::time::Stamp;
+use back_end::{BackEnd, KeyframeJob};
 use mapping::GlobalMap;
 use motion::{MotionModel, Prediction};
 use rayon::prelude::*;
 use report::{FrameReport, RunStatus, StageTimings, Stopwatch};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
 /// What to run (CLI options, not tuning).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -59,6 +63,10 @@ pub struct RunOutput {
 }
 
 /// Runs the whole recording. `progress` receives the fraction of the bag's time span done.
+///
+/// Three threads, each seeing the sweeps in order, so the output does not depend on how they
+/// interleave: the reader (decode and sync, [`reader`]), the estimator (this thread: the
+/// per-sweep pipeline) and the back end (global map and loop closure, [`back_end`]).
 pub fn run(
     stream: &SensorStream,
     config: &Config,
@@ -68,60 +76,77 @@ pub fn run(
 ) -> Result<RunOutput> {
     let (rig, id_map) = select_lidars(stream.rig(), options)?;
     let motion = motion_model(stream, &rig, config, options, reporter)?;
+    let loops = (config.loops.enabled && !options.no_loops)
+        .then(|| LoopClosure::new(&config.loops, &config.graph));
+    let back_end = BackEnd::new(GlobalMap::new(&config.map), loops);
     let mut pipeline = Pipeline::new(rig, config, motion);
-    if config.loops.enabled && !options.no_loops {
-        pipeline.loops = Some(LoopClosure::new(&config.loops, &config.graph));
-    }
-    let mut sync = Synchronizer::new(&pipeline.rig, &config.sync);
     let span = stream_span(stream);
-    let mut decode_reporter = Reporter::new();
-    let mut clock = Stopwatch::start();
-    for msg in stream.iter(&mut decode_reporter) {
-        pipeline.timings.decode_s += clock.lap();
-        let msg = match msg {
-            Ok(m) => m,
-            Err(e) => {
-                reporter.warn(
-                    "bag_read_error",
-                    None,
-                    None,
-                    format!("{e}; the run continues with the messages read before it"),
-                );
-                break;
-            }
-        };
-        match msg {
-            SensorMsg::Imu(s) => sync.push_imu(s, reporter),
-            SensorMsg::Lidar(mut scan) => {
-                let Some(id) = id_map.get(scan.sensor.0 as usize).copied().flatten() else {
-                    continue;
-                };
-                scan.sensor = id;
-                if let Some((a, b)) = span {
-                    progress(scan.header_stamp.secs_since(a) / b.secs_since(a).max(1e-9));
-                }
-                sync.push_lidar(scan, reporter);
-            }
+    let reader_rig = pipeline.rig.clone();
+    let back_rig = pipeline.rig.clone();
+    let (read, back, estimated) = std::thread::scope(|scope| {
+        let (sweep_tx, sweeps) = sync_channel(reader::SWEEP_QUEUE);
+        let reader =
+            scope.spawn(|| reader::read_sweeps(stream, &reader_rig, &id_map, config, sweep_tx));
+        let (keyframe_tx, keyframes) = sync_channel(back_end::KEYFRAME_QUEUE);
+        let back = scope.spawn(move || back_end.run(&back_rig, keyframes));
+        let estimated = estimate(
+            &mut pipeline,
+            sweeps,
+            &keyframe_tx,
+            options,
+            span,
+            reporter,
+            progress,
+        );
+        drop(keyframe_tx);
+        let read = reader.join();
+        (read, back.join(), estimated)
+    });
+    let thread_died = |what: &str| Error::Internal(format!("the {what} thread panicked"));
+    let read = read.map_err(|_| thread_died("reader"))?;
+    let back = back.map_err(|_| thread_died("back-end"))?;
+    // An estimator error first: a back end that stopped early because of it says less.
+    estimated?;
+    let back = back?;
+    reporter.extend(read.sync);
+    reporter.extend(read.decode);
+    reporter.extend(back.reporter);
+    for t in [&read.timings, &back.timings] {
+        pipeline.timings.add(t);
+    }
+    Ok(pipeline.finish(back.map, back.loops))
+}
+
+/// The estimator's loop: every sweep from the reader through the per-sweep pipeline, keyframes
+/// on to the back end. Returns when the reader is done, `max_sweeps` is reached or a stage
+/// fails (dropping `sweeps` then stops the reader).
+fn estimate(
+    pipeline: &mut Pipeline<'_>,
+    sweeps: Receiver<Sweep>,
+    keyframes: &SyncSender<KeyframeJob>,
+    options: &RunOptions,
+    span: Option<(Stamp, Stamp)>,
+    reporter: &mut Reporter,
+    progress: &mut dyn FnMut(f64),
+) -> Result<()> {
+    for sweep in sweeps {
+        if let Some((a, b)) = span {
+            progress(sweep.end.secs_since(a) / b.secs_since(a).max(1e-9));
         }
-        pipeline.timings.sync_s += clock.lap();
-        while let Some(sweep) = sync.pop_ready(reporter) {
-            pipeline.timings.sync_s += clock.lap();
-            pipeline.process(sweep, reporter)?;
-            clock.lap();
-            if options
-                .max_sweeps
-                .is_some_and(|m| pipeline.frames.len() >= m)
-            {
-                reporter.extend(decode_reporter);
-                return Ok(pipeline.finish(reporter));
-            }
+        if let Some(job) = pipeline.process(sweep, reporter)?
+            && keyframes.send(job).is_err()
+        {
+            // The back end stopped: its error is reported by the caller.
+            return Ok(());
+        }
+        if options
+            .max_sweeps
+            .is_some_and(|m| pipeline.frames.len() >= m)
+        {
+            break;
         }
     }
-    for sweep in sync.finish(reporter) {
-        pipeline.process(sweep, reporter)?;
-    }
-    reporter.extend(decode_reporter);
-    Ok(pipeline.finish(reporter))
+    Ok(())
 }
 
 /// The stateful per-sweep part of a run.
@@ -135,11 +160,9 @@ struct Pipeline<'a> {
     window: Option<SlidingWindow>,
     imu_since_keyframe: Vec<ImuMeasurement>,
     keyframes: KeyframeSelector,
-    map: GlobalMap,
     trajectory: Vec<(Stamp, Pose)>,
     frames: Vec<FrameReport>,
     timings: StageTimings,
-    loops: Option<LoopClosure>,
 }
 
 impl<'a> Pipeline<'a> {
@@ -155,17 +178,20 @@ impl<'a> Pipeline<'a> {
             window,
             imu_since_keyframe: Vec::new(),
             keyframes: KeyframeSelector::new(&config.keyframes),
-            map: GlobalMap::new(&config.map),
             trajectory: Vec::new(),
             frames: Vec::new(),
             timings: StageTimings::default(),
-            loops: None,
             rig,
         }
     }
 
-    /// One sweep (paper Fig. 2, left to right).
-    fn process(&mut self, mut sweep: Sweep, reporter: &mut Reporter) -> Result<()> {
+    /// One sweep (paper Fig. 2, left to right); a keyframe comes back for the back end (global
+    /// map and loop closure).
+    fn process(
+        &mut self,
+        mut sweep: Sweep,
+        reporter: &mut Reporter,
+    ) -> Result<Option<KeyframeJob>> {
         let mut clock = Stopwatch::start();
         let prediction = self.motion.predict(&sweep, &self.config.deskew)?;
         self.deskew(&mut sweep, &prediction);
@@ -181,13 +207,12 @@ impl<'a> Pipeline<'a> {
         self.timings.odometry_s += clock.lap();
         let (keyframe, window) = self.update_maps(&sweep, &frame, &mut estimate)?;
         self.timings.mapping_s += clock.lap();
-        if keyframe {
-            self.close_loops(&sweep, &estimate.world_from_body, reporter);
-        }
-        self.timings.loops_s += clock.lap();
         self.record(&sweep, &features, &frame, &estimate, keyframe, reporter);
         self.record_state(window);
-        Ok(())
+        Ok(keyframe.then_some(KeyframeJob {
+            sweep,
+            world_from_body: estimate.world_from_body,
+        }))
     }
 
     fn deskew(&self, sweep: &mut Sweep, prediction: &Prediction) {
@@ -229,7 +254,7 @@ impl<'a> Pipeline<'a> {
     }
 
     /// Keyframe decision; a keyframe is refined in the sliding window (window mode), then
-    /// feeds the local map and the global map.
+    /// feeds the local map (and, through the back end, the global map).
     fn update_maps(
         &mut self,
         sweep: &Sweep,
@@ -248,8 +273,6 @@ impl<'a> Pipeline<'a> {
         if keyframe {
             window = self.refine_keyframe(sweep, frame, est)?;
             self.local_map.insert(&est.world_from_body, frame);
-            self.map
-                .add_keyframe(sweep, &self.rig, &est.world_from_body)?;
         }
         Ok((keyframe, window))
     }
@@ -325,24 +348,6 @@ impl<'a> Pipeline<'a> {
         Ok(Some(report))
     }
 
-    /// Offers the new keyframe to loop closure; a failed graph solve is reported, not fatal.
-    fn close_loops(&mut self, sweep: &Sweep, world_from_body: &Pose, reporter: &mut Reporter) {
-        let Some(lc) = self.loops.as_mut() else {
-            return;
-        };
-        let cloud = lc.keyframe_cloud(sweep, &self.rig);
-        match lc.add_keyframe(sweep.end, world_from_body, cloud) {
-            Ok(Some(rec)) if !rec.accepted => tracing::debug!(
-                "loop {} -> {} rejected: {}",
-                rec.query,
-                rec.candidate,
-                rec.reason.as_deref().unwrap_or("")
-            ),
-            Ok(_) => {}
-            Err(e) => reporter.warn("loop_closure", None, Some(sweep.end), e.to_string()),
-        }
-    }
-
     fn record(
         &mut self,
         sweep: &Sweep,
@@ -389,18 +394,19 @@ impl<'a> Pipeline<'a> {
         }
     }
 
-    fn finish(mut self, _reporter: &mut Reporter) -> RunOutput {
+    /// The run's output, with the loop correction applied to the trajectory and the map.
+    fn finish(mut self, mut map: GlobalMap, loops: Option<LoopClosure>) -> RunOutput {
         let status = RunStatus::from_frames(&self.frames);
-        let loops = self.loops.as_ref().map(|lc| {
+        let loops = loops.map(|lc| {
             self.trajectory = lc.rerender(&self.trajectory);
-            self.map.set_poses(&lc.poses());
+            map.set_poses(&lc.poses());
             lc.report()
         });
         RunOutput {
             loops,
             rig: self.rig,
             trajectory: self.trajectory,
-            map: self.map,
+            map,
             frames: self.frames,
             timings: self.timings,
             status,

@@ -160,6 +160,22 @@ pub struct StageTimings {
     pub output_s: f64,
 }
 
+impl StageTimings {
+    /// Adds another thread's stage times.
+    pub fn add(&mut self, other: &StageTimings) {
+        self.decode_s += other.decode_s;
+        self.sync_s += other.sync_s;
+        self.deskew_s += other.deskew_s;
+        self.features_s += other.features_s;
+        self.merge_s += other.merge_s;
+        self.odometry_s += other.odometry_s;
+        self.window_s += other.window_s;
+        self.mapping_s += other.mapping_s;
+        self.loops_s += other.loops_s;
+        self.output_s += other.output_s;
+    }
+}
+
 /// Lap timer for [`StageTimings`]. The only wall-clock use in the library: timings are
 /// reported, never used to decide anything.
 pub struct Stopwatch(Instant);

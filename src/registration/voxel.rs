@@ -27,8 +27,9 @@ type Cell = (Vector3<f64>, u32);
 /// Integer key of the voxel containing `p`, or `None` when outside the i32 range (or non-finite).
 pub fn voxel_key(p: &Vector3<f64>, inv_size: f64) -> Option<[i32; 3]> {
     let f = |x: f64| {
-        let k = (x * inv_size).floor();
-        (k.is_finite() && k >= f64::from(i32::MIN) && k <= f64::from(i32::MAX)).then_some(k as i32)
+        let v = x * inv_size;
+        let k = crate::spatial::floor_i64(v);
+        (v.is_finite() && k >= i64::from(i32::MIN) && k <= i64::from(i32::MAX)).then_some(k as i32)
     };
     Some([f(p.x)?, f(p.y)?, f(p.z)?])
 }
