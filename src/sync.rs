@@ -82,7 +82,7 @@ pub struct Synchronizer {
     offsets_ns: Vec<i64>,
     names: Vec<String>,
     primary: Option<SensorId>,
-    pending: Vec<Vec<LidarPoint>>,
+    pending: Vec<PointQueue>,
     ends: VecDeque<Stamp>,
     imu: VecDeque<ImuSample>,
     last_end: Option<Stamp>,
@@ -109,7 +109,7 @@ impl Synchronizer {
                 .iter()
                 .find(|l| l.kind == LidarKind::Spinning)
                 .map(|l| l.id),
-            pending: vec![Vec::new(); n],
+            pending: (0..n).map(|_| PointQueue::default()).collect(),
             ends: VecDeque::new(),
             imu: VecDeque::new(),
             last_end: None,
@@ -153,10 +153,7 @@ impl Synchronizer {
         if late > 0 {
             self.report_late(idx, late, scan.header_stamp, reporter);
         }
-        let span = kept.iter().fold(None, |acc: Option<(Stamp, Stamp)>, p| {
-            Some(acc.map_or((p.t, p.t), |(lo, hi)| (lo.min(p.t), hi.max(p.t))))
-        });
-        let Some((lo, hi)) = span else {
+        let Some((lo, hi)) = time_span(&kept) else {
             return;
         };
         self.first_time = Some(self.first_time.map_or(lo, |f| f.min(lo)));
@@ -165,11 +162,7 @@ impl Synchronizer {
             self.add_primary_end(hi);
         }
         if let Some(queue) = self.pending.get_mut(idx) {
-            if queue.is_empty() {
-                *queue = kept;
-            } else {
-                queue.extend_from_slice(&kept);
-            }
+            queue.push(kept, (lo, hi));
         }
     }
 
@@ -219,7 +212,7 @@ impl Synchronizer {
         while let Some(end) = self.ends.pop_front() {
             out.push(self.cut(end));
         }
-        let left: usize = self.pending.iter().map(Vec::len).sum();
+        let left: usize = self.pending.iter().map(PointQueue::len).sum();
         if left > 0 {
             reporter.warn(
                 "trailing_points",
@@ -237,7 +230,7 @@ impl Synchronizer {
         for (i, queue) in self.pending.iter_mut().enumerate() {
             lidars.push(SensorPoints {
                 sensor: SensorId(i as u8),
-                points: take_before(queue, end),
+                points: queue.take_before(end),
             });
         }
         let imu = self.take_imu(start, end);
@@ -353,20 +346,74 @@ impl Synchronizer {
     }
 }
 
-/// Removes and returns the points before `end`, keeping the order of both parts. Points are
-/// queued message by message, so usually everything before some index is inside and the rest
-/// after it: that case moves only the (short) rest; interleaved times fall back to a partition.
-fn take_before(queue: &mut Vec<LidarPoint>, end: Stamp) -> Vec<LidarPoint> {
-    let split = queue.iter().position(|p| p.t >= end).unwrap_or(queue.len());
-    let tail = queue.get(split..).unwrap_or(&[]);
-    if tail.iter().all(|p| p.t >= end) {
-        let rest = queue.split_off(split);
-        return std::mem::replace(queue, rest);
+/// One LiDAR's queued points as the messages they came in (arrival order), each with its time
+/// span, so cutting a sweep moves whole messages and copies only the ones it splits.
+#[derive(Debug, Default)]
+struct PointQueue {
+    /// (earliest, latest point time, points), never empty.
+    chunks: VecDeque<(Stamp, Stamp, Vec<LidarPoint>)>,
+    len: usize,
+}
+
+impl PointQueue {
+    fn push(&mut self, points: Vec<LidarPoint>, (lo, hi): (Stamp, Stamp)) {
+        if !points.is_empty() {
+            self.len += points.len();
+            self.chunks.push_back((lo, hi, points));
+        }
     }
-    let (inside, rest): (Vec<LidarPoint>, Vec<LidarPoint>) =
-        queue.drain(..).partition(|p| p.t < end);
-    *queue = rest;
-    inside
+
+    fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Removes and returns the points before `end`, keeping the queue order of both parts.
+    fn take_before(&mut self, end: Stamp) -> Vec<LidarPoint> {
+        let inside = |(lo, hi, pts): &(Stamp, Stamp, Vec<LidarPoint>)| {
+            if *hi < end {
+                pts.len()
+            } else if *lo >= end {
+                0
+            } else {
+                pts.iter().filter(|p| p.t < end).count()
+            }
+        };
+        let counts: Vec<usize> = self.chunks.iter().map(inside).collect();
+        let total: usize = counts.iter().sum();
+        let mut out = Vec::new();
+        let mut rest = VecDeque::with_capacity(self.chunks.len());
+        for ((lo, hi, pts), n) in self.chunks.drain(..).zip(counts) {
+            if n == 0 {
+                rest.push_back((lo, hi, pts));
+            } else if n == total && n == pts.len() {
+                // the only contribution, whole: moved, not copied
+                out = pts;
+            } else {
+                out.reserve_exact(total - out.len());
+                let mut kept = Vec::with_capacity(pts.len() - n);
+                for p in pts {
+                    if p.t < end {
+                        out.push(p);
+                    } else {
+                        kept.push(p);
+                    }
+                }
+                if let Some((lo, hi)) = time_span(&kept) {
+                    rest.push_back((lo, hi, kept));
+                }
+            }
+        }
+        self.len -= total;
+        self.chunks = rest;
+        out
+    }
+}
+
+/// Earliest and latest point time.
+fn time_span(points: &[LidarPoint]) -> Option<(Stamp, Stamp)> {
+    points.iter().fold(None, |acc: Option<(Stamp, Stamp)>, p| {
+        Some(acc.map_or((p.t, p.t), |(lo, hi)| (lo.min(p.t), hi.max(p.t))))
+    })
 }
 
 fn secs_to_ns(s: f64) -> i64 {
@@ -414,6 +461,46 @@ body_from_sensor = {{ translation = [0.0, 0.0, 0.0], rotation_xyzw = [0.0, 0.0, 
             sensor: SensorId(sensor),
             header_stamp: Stamp(t1),
             points,
+        }
+    }
+
+    /// Cutting chunked queues equals a stable partition of the concatenated points, for
+    /// messages that lie wholly before, wholly after or across the cut, and interleaved ones.
+    #[test]
+    fn point_queue_cut_is_a_stable_partition() {
+        let mut seed = 0x1234_5678_9abc_def1_u64;
+        let mut next = |m: i64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % m as u64) as i64
+        };
+        for round in 0..200 {
+            let mut queue = PointQueue::default();
+            let mut flat: Vec<LidarPoint> = Vec::new();
+            for m in 0..(1 + round % 6) {
+                let t0 = m * 40 + next(30);
+                let n = 1 + next(20);
+                let pts: Vec<LidarPoint> = (0..n)
+                    .map(|k| LidarPoint {
+                        xyz: [k as f32, m as f32, 0.0],
+                        intensity: 0.0,
+                        t: Stamp(if round % 3 == 0 { t0 + next(80) } else { t0 + k }),
+                        ring: 0,
+                    })
+                    .collect();
+                flat.extend_from_slice(&pts);
+                if let Some(span) = time_span(&pts) {
+                    queue.push(pts, span);
+                }
+            }
+            for end in [next(300), next(300) + 100, 1000] {
+                let end = Stamp(end);
+                let want: Vec<LidarPoint> = flat.iter().filter(|p| p.t < end).copied().collect();
+                flat.retain(|p| p.t >= end);
+                assert_eq!(queue.take_before(end), want, "round {round}");
+                assert_eq!(queue.len(), flat.len());
+            }
         }
     }
 

@@ -107,11 +107,14 @@ impl Prefix {
 /// Eigenvalues of a symmetric positive semi-definite 3x3 matrix (a scatter matrix), descending.
 ///
 /// The largest root of the characteristic polynomial `l^3 - a l^2 + b l - c` by Newton's method
-/// from the trace (an upper bound for a PSD matrix; from the right of the largest root of a
-/// cubic with real roots Newton converges monotonically), then the other two from the remaining
-/// quadratic. No trigonometry: this runs once or more per point of every sweep. Accurate to
-/// about 1e-9 of the largest eigenvalue (the determinant of a nearly straight run limits the
-/// two small ones), far below the straightness thresholds.
+/// from the Laguerre-Samuelson bound `(a + 2 sqrt(a^2 - 3b)) / 3` (the mean of the roots plus
+/// `sqrt(2)` times their spread: an upper bound, exact for a straight run and off by only the
+/// second order for a nearly straight one; from the right of the largest root of a cubic with
+/// real roots Newton converges monotonically), then the other two from the remaining
+/// quadratic. No trigonometry: this runs once or more per point of every sweep, and from that
+/// start Newton needs one to three steps. Accurate to about 1e-9 of the largest eigenvalue
+/// (the determinant of a nearly straight run limits the two small ones), far below the
+/// straightness thresholds.
 pub(crate) fn sym3_eigenvalues(m: &Matrix3<f64>) -> [f64; 3] {
     let a = m.trace();
     let b = m[(0, 0)] * m[(1, 1)] + m[(0, 0)] * m[(2, 2)] + m[(1, 1)] * m[(2, 2)]
@@ -122,7 +125,7 @@ pub(crate) fn sym3_eigenvalues(m: &Matrix3<f64>) -> [f64; 3] {
     if a <= 0.0 {
         return [a.max(0.0), 0.0, 0.0];
     }
-    let mut l = a;
+    let mut l = ((a + 2.0 * (a * a - 3.0 * b).max(0.0).sqrt()) / 3.0).min(a);
     for _ in 0..64 {
         let p = ((l - a) * l + b) * l - c;
         let dp = (3.0 * l - 2.0 * a) * l + b;
@@ -159,15 +162,26 @@ impl Fit {
 
 /// Analyses one channel in time order; one [`PointEval`] per point.
 pub(crate) fn analyze(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<PointEval> {
-    let seg = segment_ids(pts, cfg);
+    if pts.is_empty() {
+        return Vec::new();
+    }
+    // steps[i]: from point i to i + 1, with its length
+    let steps: Vec<(Step, f64)> = pts
+        .windows(2)
+        .map(|w| match w {
+            [a, b] => step(a, b, cfg),
+            _ => (Step::Continuous, 0.0),
+        })
+        .collect();
+    let seg = segment_ids(&steps);
     let mut ev: Vec<PointEval> = (0..pts.len())
         .map(|i| PointEval {
-            half: half_window(pts, &seg, i, cfg),
+            half: half_window(&steps, i, cfg),
             ..Default::default()
         })
         .collect();
     let prefix = Prefix::new(pts);
-    mark_jumps(pts, &seg, &prefix, cfg, &mut ev);
+    mark_jumps(pts, &steps, &seg, &prefix, cfg, &mut ev);
     for i in 0..pts.len() {
         scatter_test(pts, &seg, &prefix, cfg, i, &mut ev);
     }
@@ -177,15 +191,14 @@ pub(crate) fn analyze(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<PointEval> 
 
 /// Neighbours per side so that an arm spans about `arm_length_m` (a fixed point count would
 /// span a few centimetres at short range, where range noise hides any corner).
-fn half_window(pts: &[ChannelPt], seg: &[usize], i: usize, cfg: &ChannelConfig) -> usize {
-    let gap = |a: usize, b: usize| -> Option<f64> {
-        (seg.get(a)? == seg.get(b)?).then_some((pts.get(a)?.p - pts.get(b)?.p).norm())
+fn half_window(steps: &[(Step, f64)], i: usize, cfg: &ChannelConfig) -> usize {
+    // the spacing to each neighbour in the same segment
+    let gap = |k: usize| -> Option<f64> {
+        let &(s, d) = steps.get(k)?;
+        (s == Step::Continuous).then_some(d)
     };
     let (mut sum, mut n) = (0.0, 0usize);
-    for d in [i.checked_sub(1).and_then(|j| gap(j, i)), gap(i, i + 1)]
-        .into_iter()
-        .flatten()
-    {
+    for d in [i.checked_sub(1).and_then(gap), gap(i)].into_iter().flatten() {
         sum += d;
         n += 1;
     }
@@ -194,7 +207,8 @@ fn half_window(pts: &[ChannelPt], seg: &[usize], i: usize, cfg: &ChannelConfig) 
     if spacing <= 0.0 {
         return lo;
     }
-    ((cfg.arm_length_m / spacing).ceil() as usize).clamp(lo, cfg.max_half_window.max(lo))
+    let k = crate::spatial::ceil_i64(cfg.arm_length_m / spacing).max(0) as usize;
+    k.clamp(lo, cfg.max_half_window.max(lo))
 }
 
 /// Kind of discontinuity between consecutive points.
@@ -205,25 +219,27 @@ enum Step {
     Gap,
 }
 
-fn step(a: &ChannelPt, b: &ChannelPt, cfg: &ChannelConfig) -> Step {
+/// The kind of step from `a` to `b`, and its length.
+fn step(a: &ChannelPt, b: &ChannelPt, cfg: &ChannelConfig) -> (Step, f64) {
     let r = a.range.min(b.range);
-    if (a.range - b.range).abs() > cfg.depth_jump_m + cfg.depth_jump_ratio * r {
+    let d = (a.p - b.p).norm();
+    let kind = if (a.range - b.range).abs() > cfg.depth_jump_m + cfg.depth_jump_ratio * r {
         Step::Jump
-    } else if (a.p - b.p).norm() > cfg.gap_ratio * r {
+    } else if d > cfg.gap_ratio * r {
         Step::Gap
     } else {
         Step::Continuous
-    }
+    };
+    (kind, d)
 }
 
-/// Segment id per point: consecutive continuous points share an id.
-fn segment_ids(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<usize> {
-    let mut ids = Vec::with_capacity(pts.len());
+/// Segment id per point (one more point than steps): consecutive continuous points share an id.
+fn segment_ids(steps: &[(Step, f64)]) -> Vec<usize> {
+    let mut ids = Vec::with_capacity(steps.len() + 1);
     let mut id = 0usize;
-    for (i, c) in pts.iter().enumerate() {
-        if let Some(prev) = i.checked_sub(1).and_then(|j| pts.get(j))
-            && step(prev, c, cfg) != Step::Continuous
-        {
+    ids.push(id);
+    for &(s, _) in steps {
+        if s != Step::Continuous {
             id += 1;
         }
         ids.push(id);
@@ -234,6 +250,7 @@ fn segment_ids(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<usize> {
 /// Breaks on the near side of each depth jump, occlusion marks on the far side.
 fn mark_jumps(
     pts: &[ChannelPt],
+    steps: &[(Step, f64)],
     seg: &[usize],
     prefix: &Prefix,
     cfg: &ChannelConfig,
@@ -241,7 +258,7 @@ fn mark_jumps(
 ) {
     for (i, pair) in pts.windows(2).enumerate() {
         let [a, b] = pair else { continue };
-        if step(a, b, cfg) != Step::Jump {
+        if steps.get(i).map(|s| s.0) != Some(Step::Jump) {
             continue;
         }
         // near side: i (arm goes backwards) or i + 1 (arm goes forwards)

@@ -61,7 +61,6 @@ use moments::MomentGrid;
 use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 
 /// One feature point. `xyz` is in the frame named by the container: the sensor frame in a
 /// [`FeatureSet`], the body frame in a `merge::MergedFrame`.
@@ -307,22 +306,38 @@ pub fn extract_features(
 
 /// Groups valid points by channel (ascending), each channel in time order (ties: input order).
 fn group_channels(points: &[LidarPoint], cfg: &ChannelConfig) -> Vec<(u16, Vec<ChannelPt>)> {
-    let mut map: BTreeMap<u16, Vec<ChannelPt>> = BTreeMap::new();
-    for (src, lp) in points.iter().enumerate() {
+    let valid = |lp: &LidarPoint| {
         let p = Vector3::new(lp.xyz[0] as f64, lp.xyz[1] as f64, lp.xyz[2] as f64);
         let range = p.norm();
-        if !range.is_finite() || range < cfg.min_range_m || range > cfg.max_range_m {
-            continue;
+        (range.is_finite() && range >= cfg.min_range_m && range <= cfg.max_range_m)
+            .then_some((p, range))
+    };
+    // Sized by the largest channel number (at most 65 536 slots, whatever the input says).
+    let slots = points.iter().map(|lp| usize::from(lp.ring) + 1).max().unwrap_or(0);
+    let mut counts = vec![0usize; slots];
+    for lp in points {
+        if let Some(c) = counts.get_mut(usize::from(lp.ring)) {
+            *c += 1;
         }
-        map.entry(lp.ring)
-            .or_default()
-            .push(ChannelPt { p, range, src });
     }
-    let mut out: Vec<(u16, Vec<ChannelPt>)> = map.into_iter().collect();
-    for (_, pts) in &mut out {
-        pts.sort_by_key(|c| (points.get(c.src).map(|lp| lp.t), c.src));
+    let mut by_ring: Vec<Vec<ChannelPt>> = counts.iter().map(|&n| Vec::with_capacity(n)).collect();
+    for (src, lp) in points.iter().enumerate() {
+        if let (Some((p, range)), Some(ch)) = (valid(lp), by_ring.get_mut(usize::from(lp.ring))) {
+            ch.push(ChannelPt { p, range, src });
+        }
     }
-    out
+    let time = |c: &ChannelPt| (points.get(c.src).map(|lp| lp.t), c.src);
+    by_ring
+        .into_iter()
+        .enumerate()
+        .filter(|(_, pts)| !pts.is_empty())
+        .map(|(ring, mut pts)| {
+            if !pts.is_sorted_by_key(time) {
+                pts.sort_by_key(time);
+            }
+            (ring as u16, pts)
+        })
+        .collect()
 }
 
 /// Solid-state plane and line-edge decisions from a 3D neighbourhood over the whole sweep.
