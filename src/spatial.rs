@@ -128,7 +128,11 @@ pub fn floor_i64(x: f64) -> i64 {
 #[inline]
 pub fn ceil_i64(x: f64) -> i64 {
     let t = x as i64;
-    if (t as f64) < x { t.saturating_add(1) } else { t }
+    if (t as f64) < x {
+        t.saturating_add(1)
+    } else {
+        t
+    }
 }
 
 /// Integer voxel key of a point for leaf size `leaf_m` (> 0).

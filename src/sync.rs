@@ -485,7 +485,11 @@ body_from_sensor = {{ translation = [0.0, 0.0, 0.0], rotation_xyzw = [0.0, 0.0, 
                     .map(|k| LidarPoint {
                         xyz: [k as f32, m as f32, 0.0],
                         intensity: 0.0,
-                        t: Stamp(if round % 3 == 0 { t0 + next(80) } else { t0 + k }),
+                        t: Stamp(if round % 3 == 0 {
+                            t0 + next(80)
+                        } else {
+                            t0 + k
+                        }),
                         ring: 0,
                     })
                     .collect();

@@ -73,6 +73,11 @@ pub fn run(args: &RunArgs) -> Result<()> {
         max_sweeps: args.max_sweeps,
         no_loops: args.no_loops,
     };
+    // The input digest for run.json, read beside the run (the bag is streamed twice).
+    let digest = {
+        let bag = args.bag.clone();
+        std::thread::spawn(move || mmslam::output::run::input_digest(&bag))
+    };
     let bar = progress_bar();
     let output = pipeline::run(&stream, &config, &options, &mut reporter, &mut |f| {
         bar.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64);
@@ -87,11 +92,15 @@ pub fn run(args: &RunArgs) -> Result<()> {
             args.out.display()
         );
     }
+    let input_digest = digest
+        .join()
+        .map_err(|_| anyhow::anyhow!("internal error: the input digest thread panicked"))??;
     let written = mmslam::output::run::write_all(
         &args.out,
         &output,
         &mmslam::output::run::RunContext {
             input: &args.bag,
+            input_digest: &input_digest,
             source: stream.source(),
             config: &config,
             options: &options,

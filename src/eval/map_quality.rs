@@ -6,12 +6,14 @@
 //! neighbourhoods, comparable with a LiDAR's range noise.
 //!
 //! Deterministic: points are evaluated in fixed chunks collected in order and summed sequentially.
+//! The neighbourhoods come from a grid of half-radius cells (`Buckets`), not a kd-tree.
 
 use crate::error::{Error, Result};
 use crate::registration::covariance::sorted_eigen;
-use crate::registration::kdtree::KdTree;
+use crate::spatial::voxel_key;
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
+use rustc_hash::FxHashMap;
 use serde::{Deserialize, Serialize};
 use std::io::Read;
 use std::path::Path;
@@ -57,29 +59,96 @@ pub struct MapQuality {
     pub wall_residual_m: f64,
 }
 
+/// The map bucketed on a grid of `radius / 2` cells: the points within `radius` of a query lie
+/// in the 5 x 5 x 5 block of cells around the query's cell. Faster than a kd-tree radius search
+/// here because every map point is a query: consecutive queries (sorted by cell) share the
+/// block, and the neighbours are summed as they are found, never listed.
+struct Buckets {
+    cell_m: f64,
+    /// The points, grouped by cell.
+    points: Vec<Vector3<f64>>,
+    /// Each cell's range in `points`.
+    cells: FxHashMap<[i64; 3], (usize, usize)>,
+}
+
+/// Cells on each side of the query's cell that a radius query visits.
+const REACH: i64 = 2;
+
+impl Buckets {
+    fn new(points: &[Vector3<f64>], radius_m: f64) -> Buckets {
+        let cell_m = radius_m / REACH as f64;
+        let mut keyed: Vec<([i64; 3], usize)> = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (voxel_key(p, cell_m), i))
+            .collect();
+        keyed.sort_unstable();
+        let mut cells = FxHashMap::default();
+        let mut start = 0;
+        for (k, run) in keyed.chunk_by(|a, b| a.0 == b.0).map(|r| (r[0].0, r.len())) {
+            cells.insert(k, (start, start + run));
+            start += run;
+        }
+        let sorted = keyed
+            .iter()
+            .filter_map(|&(_, i)| points.get(i).copied())
+            .collect();
+        Buckets {
+            cell_m,
+            points: sorted,
+            cells,
+        }
+    }
+
+    /// The point ranges of the block around `key`.
+    fn block(&self, key: [i64; 3], out: &mut Vec<(usize, usize)>) {
+        out.clear();
+        for dx in -REACH..=REACH {
+            for dy in -REACH..=REACH {
+                for dz in -REACH..=REACH {
+                    let k = [key[0] + dx, key[1] + dy, key[2] + dz];
+                    if let Some(&r) = self.cells.get(&k) {
+                        out.push(r);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Count and moments (about the query point) of the points within the radius.
+#[derive(Default)]
+struct Sums {
+    n: usize,
+    s1: Vector3<f64>,
+    s2: Matrix3<f64>,
+}
+
+impl Sums {
+    fn of(buckets: &Buckets, block: &[(usize, usize)], q: &Vector3<f64>, r2: f64) -> Sums {
+        let mut s = Sums::default();
+        for &(a, b) in block {
+            for p in buckets.points.get(a..b).unwrap_or(&[]) {
+                let d = p - q;
+                if d.norm_squared() <= r2 {
+                    s.n += 1;
+                    s.s1 += d;
+                    s.s2 += d * d.transpose();
+                }
+            }
+        }
+        s
+    }
+}
+
 /// One point's neighbourhood statistics: entropy, smallest eigenvalue, wall flag.
-fn point_stats(
-    tree: &KdTree,
-    p: &Vector3<f64>,
-    prm: &MapQualityParams,
-) -> Option<(f64, f64, bool)> {
-    let nb = tree.radius_unsorted(p, prm.radius_m);
-    if nb.len() < prm.min_neighbors.max(4) {
+fn point_stats(sums: &Sums, prm: &MapQualityParams) -> Option<(f64, f64, bool)> {
+    if sums.n < prm.min_neighbors.max(4) {
         return None;
     }
-    let pts = tree.points();
-    let mean = nb
-        .iter()
-        .filter_map(|n| pts.get(n.index))
-        .fold(Vector3::zeros(), |a, q| a + q)
-        / nb.len() as f64;
-    let cov = nb
-        .iter()
-        .filter_map(|n| pts.get(n.index))
-        .fold(Matrix3::zeros(), |a, q| {
-            a + (q - mean) * (q - mean).transpose()
-        })
-        / nb.len() as f64;
+    let n = sums.n as f64;
+    let mean = sums.s1 / n;
+    let cov = sums.s2 / n - mean * mean.transpose();
     let det = cov.determinant();
     if !(det > 0.0 && det.is_finite()) {
         return None;
@@ -91,23 +160,43 @@ fn point_stats(
     Some((h, lmin, wall))
 }
 
+/// Queries per parallel work item (fixed, so the result does not depend on the thread count).
+const CHUNK: usize = 1024;
+
 /// MME, MPV and the wall residual of a point cloud.
 pub fn map_quality(points: &[Vector3<f64>], prm: &MapQualityParams) -> Result<MapQuality> {
     let mut q = MapQuality {
         points: points.len(),
         ..MapQuality::default()
     };
-    if points.is_empty() {
+    // No neighbourhood without a positive radius: nothing is evaluated.
+    if points.is_empty() || !(prm.radius_m > 0.0 && prm.radius_m.is_finite()) {
         return Ok(q);
     }
-    let tree = KdTree::new(points)?;
+    let buckets = Buckets::new(points, prm.radius_m);
+    let r2 = prm.radius_m * prm.radius_m;
     let stride = points.len().div_ceil(prm.max_points.max(1));
-    let picked: Vec<&Vector3<f64>> = points.iter().step_by(stride.max(1)).collect();
+    // The evaluated points (an even stride over the map), in cell order.
+    let mut picked: Vec<([i64; 3], &Vector3<f64>)> = points
+        .iter()
+        .step_by(stride.max(1))
+        .map(|p| (voxel_key(p, buckets.cell_m), p))
+        .collect();
+    picked.sort_by_key(|&(k, _)| k);
     let stats: Vec<Option<(f64, f64, bool)>> = picked
-        .par_chunks(1024)
-        .flat_map_iter(|c| {
-            c.iter()
-                .map(|p| point_stats(&tree, p, prm))
+        .par_chunks(CHUNK)
+        .flat_map_iter(|chunk| {
+            let mut block = Vec::new();
+            let mut block_key = None;
+            chunk
+                .iter()
+                .map(|&(k, p)| {
+                    if block_key != Some(k) {
+                        buckets.block(k, &mut block);
+                        block_key = Some(k);
+                    }
+                    point_stats(&Sums::of(&buckets, &block, p, r2), prm)
+                })
                 .collect::<Vec<_>>()
         })
         .collect();

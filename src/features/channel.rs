@@ -87,20 +87,50 @@ impl Prefix {
         Prefix { s1, s2, p }
     }
 
-    /// Scatter eigenvalues of points `lo..=hi` (closed form) and the chord direction from the
-    /// first to the last point (the principal direction of a straight run, and a stable
-    /// "along the scan" direction for the grazing test of a bent one). `None` if degenerate.
-    fn line_fit(&self, lo: usize, hi: usize) -> Option<Fit> {
+    /// The scatter matrix of points `lo..=hi` and the chord direction from the first to the
+    /// last point (the principal direction of a straight run, and a stable "along the scan"
+    /// direction for the grazing test of a bent one). `None` if degenerate.
+    fn window(&self, lo: usize, hi: usize) -> Option<Window> {
         let n = (hi + 1).checked_sub(lo)? as f64;
         let m1 = (self.s1.get(hi + 1)? - self.s1.get(lo)?) / n;
         let m2 = (self.s2.get(hi + 1)? - self.s2.get(lo)?) / n;
-        let [l1, l2, _] = sym3_eigenvalues(&(m2 - m1 * m1.transpose()));
         let dir = (self.p.get(hi)? - self.p.get(lo)?).try_normalize(1e-12)?;
+        Some(Window {
+            scatter: m2 - m1 * m1.transpose(),
+            dir,
+        })
+    }
+
+    /// The scatter eigenvalues and chord direction of points `lo..=hi`.
+    fn line_fit(&self, lo: usize, hi: usize) -> Option<Fit> {
+        self.window(lo, hi)?.fit()
+    }
+}
+
+/// A run of points: its scatter matrix and chord direction.
+struct Window {
+    scatter: Matrix3<f64>,
+    dir: Vector3<f64>,
+}
+
+impl Window {
+    /// The largest two eigenvalues (closed form); `None` if the run has no spread.
+    fn fit(&self) -> Option<Fit> {
+        let [l1, l2, _] = sym3_eigenvalues(&self.scatter);
         (l1 > 0.0).then_some(Fit {
             l1,
             l2: l2.max(0.0),
-            dir,
+            dir: self.dir,
         })
+    }
+
+    /// `fit()` would be straight within `ratio` plus `dev_m` ([`Fit::is_straight`]): decided
+    /// without the eigenvalues when the run is clearly straight. The Rayleigh quotient `r` of
+    /// the chord direction bounds `l1` from below, so `l2 <= trace - l1 <= trace - r`; a `true`
+    /// is certain (up to rounding), a `false` only means "look closer".
+    fn surely_straight(&self, ratio: f64, dev_m: f64) -> bool {
+        let r = self.dir.dot(&(self.scatter * self.dir));
+        r > 0.0 && self.scatter.trace() - r < ratio * r + dev_m * dev_m
     }
 }
 
@@ -112,7 +142,7 @@ impl Prefix {
 /// second order for a nearly straight one; from the right of the largest root of a cubic with
 /// real roots Newton converges monotonically), then the other two from the remaining
 /// quadratic. No trigonometry: this runs once or more per point of every sweep, and from that
-/// start Newton needs one to three steps. Accurate to about 1e-9 of the largest eigenvalue
+/// start Newton needs two or three steps. Accurate to about 1e-9 of the largest eigenvalue
 /// (the determinant of a nearly straight run limits the two small ones), far below the
 /// straightness thresholds.
 pub(crate) fn sym3_eigenvalues(m: &Matrix3<f64>) -> [f64; 3] {
@@ -134,7 +164,8 @@ pub(crate) fn sym3_eigenvalues(m: &Matrix3<f64>) -> [f64; 3] {
         }
         let step = p / dp;
         l -= step;
-        if step.abs() <= 1e-15 * a {
+        // after a step of `d` the error is about `d^2 / (l1 - l2)`: far below 1e-11 a
+        if step.abs() <= 1e-11 * a {
             break;
         }
     }
@@ -198,7 +229,10 @@ fn half_window(steps: &[(Step, f64)], i: usize, cfg: &ChannelConfig) -> usize {
         (s == Step::Continuous).then_some(d)
     };
     let (mut sum, mut n) = (0.0, 0usize);
-    for d in [i.checked_sub(1).and_then(gap), gap(i)].into_iter().flatten() {
+    for d in [i.checked_sub(1).and_then(gap), gap(i)]
+        .into_iter()
+        .flatten()
+    {
         sum += d;
         n += 1;
     }
@@ -346,11 +380,25 @@ fn scatter_test(
     else {
         return;
     };
-    let Some(fit) = prefix.line_fit(left.0, right.1) else {
+    let Some(window) = prefix.window(left.0, right.1) else {
+        return;
+    };
+    let Some(e) = ev.get_mut(i) else { return };
+    // A solid-state run's planes are decided in 3D (`features::Neighbourhood`): it needs its
+    // eigenvalues only if it may be a line edge (or is a break, ranked by its bend). That skips
+    // the eigenvalues for most of its points.
+    if cfg.plane_max_ratio == f64::INFINITY
+        && e.label.is_none()
+        && window.surely_straight(cfg.edge_min_ratio, BENT_SIGMAS * cfg.noise_m)
+    {
+        e.grazing = is_grazing(pts, i, &window.dir, cfg);
+        e.usable = !e.grazing && !e.occluded;
+        return;
+    }
+    let Some(fit) = window.fit() else {
         return;
     };
     let grazing = is_grazing(pts, i, &fit.dir, cfg);
-    let Some(e) = ev.get_mut(i) else { return };
     e.bend = fit.l2 / fit.l1;
     e.grazing = grazing;
     e.usable = !grazing && !e.occluded;

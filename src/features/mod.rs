@@ -313,7 +313,11 @@ fn group_channels(points: &[LidarPoint], cfg: &ChannelConfig) -> Vec<(u16, Vec<C
             .then_some((p, range))
     };
     // Sized by the largest channel number (at most 65 536 slots, whatever the input says).
-    let slots = points.iter().map(|lp| usize::from(lp.ring) + 1).max().unwrap_or(0);
+    let slots = points
+        .iter()
+        .map(|lp| usize::from(lp.ring) + 1)
+        .max()
+        .unwrap_or(0);
     let mut counts = vec![0usize; slots];
     for lp in points {
         if let Some(c) = counts.get_mut(usize::from(lp.ring)) {

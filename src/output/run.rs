@@ -17,6 +17,8 @@ use std::path::{Path, PathBuf};
 /// What `run.json` says about the run besides its results.
 pub struct RunContext<'a> {
     pub input: &'a Path,
+    /// Of `input` ([`input_digest`], computed beside the run).
+    pub input_digest: &'a InputDigest,
     pub source: &'a dyn MessageSource,
     pub config: &'a Config,
     pub options: &'a RunOptions,
@@ -44,18 +46,23 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
         }
     }
     let cloud = output.map.render(None)?;
-    written.extend(write_map(dir, "map", &cloud)?);
-    let report = dir.join("run.json");
-    let mut doc = run_json(output, ctx, cloud.len())?;
-    if output.map.params().per_sensor {
-        doc["per_sensor_maps"] = serde_json::Value::Array(per_sensor);
-    }
     let positions: Vec<nalgebra::Vector3<f64>> = cloud
         .positions
         .iter()
         .map(|p| nalgebra::Vector3::new(p[0], p[1], p[2]))
         .collect();
-    let quality = crate::eval::map_quality::map_quality(&positions, &ctx.config.map_quality)?;
+    // The map files are written (one thread) while its quality is measured (the others).
+    let (maps, quality) = rayon::join(
+        || write_map(dir, "map", &cloud),
+        || crate::eval::map_quality::map_quality(&positions, &ctx.config.map_quality),
+    );
+    written.extend(maps?);
+    let quality = quality?;
+    let report = dir.join("run.json");
+    let mut doc = run_json(output, ctx, cloud.len())?;
+    if output.map.params().per_sensor {
+        doc["per_sensor_maps"] = serde_json::Value::Array(per_sensor);
+    }
     doc["map_quality"] = serde_json::to_value(&quality).map_err(|e| Error::Output {
         path: report.clone(),
         message: e.to_string(),
@@ -99,7 +106,6 @@ fn run_json(
     ctx: &RunContext<'_>,
     map_points: usize,
 ) -> Result<serde_json::Value> {
-    let (bytes, blake3) = digest(ctx.input)?;
     let suppressed: Vec<serde_json::Value> = ctx
         .reporter
         .suppressed()
@@ -111,8 +117,8 @@ fn run_json(
         "input": {
             "path": ctx.input.display().to_string(),
             "format": ctx.source.format(),
-            "bytes": bytes,
-            "blake3": blake3,
+            "bytes": ctx.input_digest.bytes,
+            "blake3": ctx.input_digest.blake3,
             "topics": ctx.source.topics(),
         },
         "options": {
@@ -157,10 +163,18 @@ fn timings_json(output: &RunOutput) -> serde_json::Value {
     })
 }
 
+/// Size and BLAKE3 digest of a run's input (`run.json` `input`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct InputDigest {
+    pub bytes: u64,
+    pub blake3: String,
+}
+
 /// Size and BLAKE3 digest of the input: the file, or every file of a bag folder in name order
 /// (BLAKE3 rather than SHA-256: about 10x less CPU on machines without SHA instructions, where
-/// hashing a 0.5 GB bag cost as much as 2 ms per sweep).
-fn digest(path: &Path) -> Result<(u64, String)> {
+/// hashing a 0.5 GB bag cost as much as 2 ms per sweep). One thread: `mmslam run` computes it on
+/// a thread of its own while the bag is processed.
+pub fn input_digest(path: &Path) -> Result<InputDigest> {
     let mut files = Vec::new();
     if path.is_dir() {
         let entries = std::fs::read_dir(path).map_err(|e| Error::io(path, e))?;
@@ -175,8 +189,7 @@ fn digest(path: &Path) -> Result<(u64, String)> {
         files.push(path.to_path_buf());
     }
     let mut hasher = blake3::Hasher::new();
-    let mut total = 0u64;
-    // Large reads hashed on all threads (BLAKE3's tree mode: the digest does not depend on it).
+    let mut bytes = 0u64;
     let mut buf = vec![0u8; 8 << 20];
     for f in &files {
         let mut file = std::fs::File::open(f).map_err(|e| Error::io(f, e))?;
@@ -185,16 +198,19 @@ fn digest(path: &Path) -> Result<(u64, String)> {
             if n == 0 {
                 break;
             }
-            total += n as u64;
-            hasher.update_rayon(buf.get(..n).unwrap_or_default());
+            bytes += n as u64;
+            hasher.update(buf.get(..n).unwrap_or_default());
         }
     }
-    Ok((total, hasher.finalize().to_hex().to_string()))
+    Ok(InputDigest {
+        bytes,
+        blake3: hasher.finalize().to_hex().to_string(),
+    })
 }
 
 #[cfg(test)]
 mod tests {
-    use super::digest;
+    use super::input_digest;
 
     #[test]
     #[allow(clippy::unwrap_used)] // tests may unwrap
@@ -203,21 +219,21 @@ mod tests {
         let empty = dir.path().join("empty.bin");
         std::fs::write(&empty, b"").unwrap();
         // The published BLAKE3 digest of the empty input.
-        let (n, hex) = digest(&empty).unwrap();
-        assert_eq!(n, 0);
+        let d = input_digest(&empty).unwrap();
+        assert_eq!(d.bytes, 0);
         assert_eq!(
-            hex,
+            d.blake3,
             "af1349b9f5f9a1a6a0404dea36dcc9499bcb25c9adc112b7cc9a93cae41f3262"
         );
-        // Larger than one 8 MB read, not a multiple of it: the multi-threaded chunked digest
-        // equals the one-shot single-threaded hash.
+        // Larger than one 8 MB read, not a multiple of it: the digest over chunked reads
+        // equals the one-shot hash.
         let data: Vec<u8> = (0..(9u32 << 20) + 12345)
             .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
             .collect();
         let big = dir.path().join("big.bin");
         std::fs::write(&big, &data).unwrap();
-        let (n, hex) = digest(&big).unwrap();
-        assert_eq!(n, data.len() as u64);
-        assert_eq!(hex, blake3::hash(&data).to_hex().to_string());
+        let d = input_digest(&big).unwrap();
+        assert_eq!(d.bytes, data.len() as u64);
+        assert_eq!(d.blake3, blake3::hash(&data).to_hex().to_string());
     }
 }

@@ -16,6 +16,7 @@ use crate::output::MapCloud;
 use crate::sync::Sweep;
 use crate::time::Stamp;
 use nalgebra::Point3;
+use rayon::prelude::*;
 use rustc_hash::FxHashSet;
 use serde::{Deserialize, Serialize};
 
@@ -90,6 +91,9 @@ fn voxel_of(p: &[f64; 3], voxel_m: f64) -> [i64; 3] {
     p.map(|c| crate::spatial::floor_i64(c / voxel_m))
 }
 
+/// A keyframe point placed in the world: its voxel, world position and record.
+type Placed = ([i64; 3], [f64; 3], KeyPoint);
+
 impl GlobalMap {
     pub fn new(params: &MapParams) -> GlobalMap {
         GlobalMap {
@@ -154,22 +158,39 @@ impl GlobalMap {
     }
 
     /// The world-frame map, one point per voxel: of all LiDARs (`sensor` `None`) or of one
-    /// (`Some(SensorId.0)`, voxelized on its own). Reads the keyframe clouds back in order.
+    /// (`Some(SensorId.0)`, voxelized on its own). Reads the keyframe clouds back in order, a
+    /// batch at a time; a batch is transformed on all threads, then its points claim voxels in
+    /// keyframe order (first come, first kept), so the map does not depend on the thread count.
     pub fn render(&self, sensor: Option<u8>) -> Result<MapCloud> {
+        const BATCH: usize = 16;
         let mut seen = FxHashSet::default();
         let mut cloud = MapCloud::default();
-        let mut buf = Vec::new();
-        for (k, world_from_body) in self.world_from_body.iter().enumerate() {
-            self.clouds.read_into(k, &mut buf)?;
-            for rec in buf.chunks_exact(KEYPOINT_LEN) {
-                let p = KeyPoint::decode(&mut codec::Reader::new(rec));
-                if sensor.is_some_and(|s| s != p.sensor) {
-                    continue;
-                }
-                let b = Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
-                let w = world_from_body * b;
-                let w = [w.x, w.y, w.z];
-                if seen.insert(voxel_of(&w, self.params.voxel_m)) {
+        let voxel_m = self.params.voxel_m;
+        for (b, poses) in self.world_from_body.chunks(BATCH).enumerate() {
+            let mut records = Vec::with_capacity(poses.len());
+            for k in 0..poses.len() {
+                let mut buf = Vec::new();
+                self.clouds.read_into(b * BATCH + k, &mut buf)?;
+                records.push(buf);
+            }
+            let batch: Vec<Vec<Placed>> = records
+                .par_iter()
+                .zip(poses.par_iter())
+                .map(|(buf, world_from_body)| {
+                    buf.chunks_exact(KEYPOINT_LEN)
+                        .map(|rec| KeyPoint::decode(&mut codec::Reader::new(rec)))
+                        .filter(|p| sensor.is_none_or(|s| s == p.sensor))
+                        .map(|p| {
+                            let b = Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
+                            let w = world_from_body * b;
+                            let w = [w.x, w.y, w.z];
+                            (voxel_of(&w, voxel_m), w, p)
+                        })
+                        .collect()
+                })
+                .collect();
+            for (key, w, p) in batch.into_iter().flatten() {
+                if seen.insert(key) {
                     cloud.push(w, p.intensity, p.t, p.sensor);
                 }
             }

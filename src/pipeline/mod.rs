@@ -84,27 +84,35 @@ pub fn run(
     let reader_rig = pipeline.rig.clone();
     let back_rig = pipeline.rig.clone();
     let (read, back, estimated) = std::thread::scope(|scope| {
+        let named = |name: &str| std::thread::Builder::new().name(format!("mmslam-{name}"));
         let (sweep_tx, sweeps) = sync_channel(reader::SWEEP_QUEUE);
-        let reader =
-            scope.spawn(|| reader::read_sweeps(stream, &reader_rig, &id_map, config, sweep_tx));
+        let reader = named("reader").spawn_scoped(scope, || {
+            reader::read_sweeps(stream, &reader_rig, &id_map, config, sweep_tx)
+        });
         let (keyframe_tx, keyframes) = sync_channel(back_end::KEYFRAME_QUEUE);
-        let back = scope.spawn(move || back_end.run(&back_rig, keyframes));
-        let estimated = estimate(
-            &mut pipeline,
-            sweeps,
-            &keyframe_tx,
-            options,
-            span,
-            reporter,
-            progress,
-        );
+        let back =
+            named("back-end").spawn_scoped(scope, move || back_end.run(&back_rig, keyframes));
+        let estimated = match (&reader, &back) {
+            (Ok(_), Ok(_)) => estimate(
+                &mut pipeline,
+                sweeps,
+                &keyframe_tx,
+                options,
+                span,
+                reporter,
+                progress,
+            ),
+            _ => Err(Error::Internal("could not start the run's threads".into())),
+        };
         drop(keyframe_tx);
-        let read = reader.join();
-        (read, back.join(), estimated)
+        (
+            joined(reader, "reader"),
+            joined(back, "back-end"),
+            estimated,
+        )
     });
-    let thread_died = |what: &str| Error::Internal(format!("the {what} thread panicked"));
-    let read = read.map_err(|_| thread_died("reader"))?;
-    let back = back.map_err(|_| thread_died("back-end"))?;
+    let read = read?;
+    let back = back?;
     // An estimator error first: a back end that stopped early because of it says less.
     estimated?;
     let back = back?;
@@ -115,6 +123,17 @@ pub fn run(
         pipeline.timings.add(t);
     }
     Ok(pipeline.finish(back.map, back.loops))
+}
+
+/// The result of a run thread, or an error when it could not start or panicked.
+fn joined<T>(
+    handle: std::io::Result<std::thread::ScopedJoinHandle<'_, T>>,
+    what: &str,
+) -> Result<T> {
+    handle
+        .ok()
+        .and_then(|h| h.join().ok())
+        .ok_or_else(|| Error::Internal(format!("the {what} thread failed")))
 }
 
 /// The estimator's loop: every sweep from the reader through the per-sweep pipeline, keyframes

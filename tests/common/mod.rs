@@ -65,8 +65,10 @@ pub fn run_tiny(
         let stream =
             SensorStream::open(&bag, Some(&rig), &RoleOverrides::default(), &mut reporter).unwrap();
         let out = run(&stream, config, &options, &mut reporter, &mut |_| {}).unwrap();
+        let input_digest = mmslam::output::run::input_digest(&bag).unwrap();
         let ctx = RunContext {
             input: &bag,
+            input_digest: &input_digest,
             source: stream.source(),
             config,
             options: &options,
