@@ -427,7 +427,9 @@ def markdown(res: dict) -> str:
                  f"{fmt(av * 100 if isinstance(av, float) else None, 2)} | {note} |")
     mm = [r for r in res["runs"] if r["tool"] == "mmslam" and "stages_ms_per_sweep" in r]
     if mm:
-        L += ["", "mmslam per stage, ms per sweep (in-process wall clock from `run.json` `timings`; "
+        L += ["", "mmslam per stage, ms per sweep (busy time of each stage on its thread, from "
+              "`run.json` `timings`: decode and sync run on the reader thread, mapping and loops "
+              "partly on the back end, beside the estimator, so the sum exceeds the wall time; "
               "`window` is part of `odometry`):", "",
               "| mode | " + " | ".join(STAGES) + " | sum | (window) |",
               "|---|" + "---:|" * (len(STAGES) + 2)]

@@ -140,7 +140,7 @@ fn run_json(
 
 fn timings_json(output: &RunOutput) -> serde_json::Value {
     let t = &output.timings;
-    let total = t.decode_s
+    let busy = t.decode_s
         + t.sync_s
         + t.deskew_s
         + t.features_s
@@ -154,12 +154,14 @@ fn timings_json(output: &RunOutput) -> serde_json::Value {
         (Some(a), Some(b)) => b.0.secs_since(a.0),
         _ => 0.0,
     };
+    let wall = output.wall_s;
     json!({
         "stages_s": t,
-        "total_s": total,
-        "ms_per_sweep": total * 1e3 / n,
-        "sweeps_per_second": if total > 0.0 { n / total } else { 0.0 },
-        "realtime_factor": if total > 0.0 { span / total } else { 0.0 },
+        "total_s": busy,
+        "wall_s": wall,
+        "ms_per_sweep": wall * 1e3 / n,
+        "sweeps_per_second": if wall > 0.0 { n / wall } else { 0.0 },
+        "realtime_factor": if wall > 0.0 { span / wall } else { 0.0 },
     })
 }
 

@@ -56,7 +56,11 @@ pub struct RunOutput {
     pub trajectory: Vec<(Stamp, Pose)>,
     pub map: GlobalMap,
     pub frames: Vec<FrameReport>,
+    /// Busy time per stage, summed over the run's threads.
     pub timings: StageTimings,
+    /// Wall-clock seconds of the whole run (its threads overlap, so this is less than the sum
+    /// of the stage times). Reported, never used.
+    pub wall_s: f64,
     pub status: RunStatus,
     /// Loop closure (`None` when switched off); `trajectory` and `map` are already corrected.
     pub loops: Option<LoopReport>,
@@ -74,6 +78,7 @@ pub fn run(
     reporter: &mut Reporter,
     progress: &mut dyn FnMut(f64),
 ) -> Result<RunOutput> {
+    let mut wall = Stopwatch::start();
     let (rig, id_map) = select_lidars(stream.rig(), options)?;
     let motion = motion_model(stream, &rig, config, options, reporter)?;
     let loops = (config.loops.enabled && !options.no_loops)
@@ -122,7 +127,9 @@ pub fn run(
     for t in [&read.timings, &back.timings] {
         pipeline.timings.add(t);
     }
-    Ok(pipeline.finish(back.map, back.loops))
+    let mut output = pipeline.finish(back.map, back.loops);
+    output.wall_s = wall.lap();
+    Ok(output)
 }
 
 /// The result of a run thread, or an error when it could not start or panicked.
@@ -428,6 +435,7 @@ impl<'a> Pipeline<'a> {
             map,
             frames: self.frames,
             timings: self.timings,
+            wall_s: 0.0,
             status,
         }
     }
