@@ -268,7 +268,7 @@ fn neighbours(
     scratch: &mut Vec<Neighbour>,
 ) -> Option<(Vec<Vector3<f64>>, f64)> {
     let k = k.max(3);
-    index.nearest(&[q.x, q.y, q.z], k, scratch);
+    index.nearest_within(&[q.x, q.y, q.z], k, max_dist_m * max_dist_m, scratch);
     let last = scratch.last()?;
     if scratch.len() < k || last.dist2 > max_dist_m * max_dist_m {
         return None;
