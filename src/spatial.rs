@@ -7,7 +7,6 @@
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
-use rustc_hash::FxHashMap;
 use std::num::NonZeroUsize;
 
 /// One neighbour: its index in the slice the index was built from and the squared distance.
@@ -175,23 +174,24 @@ pub fn voxel_downsample<T: Clone>(
     if leaf_m.is_nan() || leaf_m <= 0.0 {
         return items.to_vec();
     }
-    let mut voxels: FxHashMap<[i64; 3], (Vector3<f64>, Vec<usize>)> = FxHashMap::default();
-    for (i, it) in items.iter().enumerate() {
-        let p = pos(it);
-        let e = voxels
-            .entry(voxel_key(&p, leaf_m))
-            .or_insert_with(|| (Vector3::zeros(), Vec::new()));
-        e.0 += p;
-        e.1.push(i);
-    }
-    let mut keyed: Vec<([i64; 3], usize)> = voxels
-        .into_iter()
-        .map(|(key, (sum, members))| (key, closest_to_mean(items, &pos, sum, &members)))
+    // (voxel, input index), sorted: each voxel's members contiguous and in input order, so the
+    // sums and the tie-breaking are those of a pass over the input.
+    let mut keyed: Vec<([i64; 3], usize)> = items
+        .iter()
+        .enumerate()
+        .map(|(i, it)| (voxel_key(&pos(it), leaf_m), i))
         .collect();
-    keyed.sort_unstable_by_key(|(key, _)| *key);
+    keyed.sort_unstable();
     keyed
-        .into_iter()
-        .filter_map(|(_, i)| items.get(i).cloned())
+        .chunk_by(|a, b| a.0 == b.0)
+        .filter_map(|members| {
+            let sum = members
+                .iter()
+                .filter_map(|&(_, i)| items.get(i))
+                .fold(Vector3::zeros(), |s, it| s + pos(it));
+            let best = closest_to_mean(items, &pos, sum, members.iter().map(|&(_, i)| i));
+            items.get(best).cloned()
+        })
         .collect()
 }
 
@@ -199,11 +199,11 @@ fn closest_to_mean<T>(
     items: &[T],
     pos: &impl Fn(&T) -> Vector3<f64>,
     sum: Vector3<f64>,
-    members: &[usize],
+    members: impl ExactSizeIterator<Item = usize>,
 ) -> usize {
     let mean = sum / members.len().max(1) as f64;
     let mut best = (f64::INFINITY, usize::MAX);
-    for &i in members {
+    for i in members {
         if let Some(it) = items.get(i) {
             let d = (pos(it) - mean).norm_squared();
             if d < best.0 {

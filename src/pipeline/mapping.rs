@@ -119,7 +119,8 @@ impl GlobalMap {
     /// Adds a keyframe from a deskewed sweep (points in each LiDAR's frame at the sweep end).
     /// Fails only when the temporary file cannot be written.
     pub fn add_keyframe(&mut self, sweep: &Sweep, rig: &Rig, world_from_body: &Pose) -> Result<()> {
-        let mut seen = FxHashSet::default();
+        let mut seen =
+            FxHashSet::with_capacity_and_hasher(sweep.num_points(), rustc_hash::FxBuildHasher);
         let mut record = Vec::new();
         let (r_min, r_max) = (self.params.min_range_m, self.params.max_range_m);
         for sp in &sweep.lidars {
