@@ -7,6 +7,7 @@
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use rustc_hash::FxHashMap;
 use std::num::NonZeroUsize;
 
 /// One neighbour: its index in the slice the index was built from and the squared distance.
@@ -174,44 +175,38 @@ pub fn voxel_downsample<T: Clone>(
     if leaf_m.is_nan() || leaf_m <= 0.0 {
         return items.to_vec();
     }
-    // (voxel, input index), sorted: each voxel's members contiguous and in input order, so the
-    // sums and the tie-breaking are those of a pass over the input.
-    let mut keyed: Vec<([i64; 3], usize)> = items
-        .iter()
-        .enumerate()
-        .map(|(i, it)| (voxel_key(&pos(it), leaf_m), i))
-        .collect();
-    keyed.sort_unstable();
-    keyed
-        .chunk_by(|a, b| a.0 == b.0)
-        .filter_map(|members| {
-            let sum = members
-                .iter()
-                .filter_map(|&(_, i)| items.get(i))
-                .fold(Vector3::zeros(), |s, it| s + pos(it));
-            let best = closest_to_mean(items, &pos, sum, members.iter().map(|&(_, i)| i));
-            items.get(best).cloned()
-        })
-        .collect()
-}
-
-fn closest_to_mean<T>(
-    items: &[T],
-    pos: &impl Fn(&T) -> Vector3<f64>,
-    sum: Vector3<f64>,
-    members: impl ExactSizeIterator<Item = usize>,
-) -> usize {
-    let mean = sum / members.len().max(1) as f64;
-    let mut best = (f64::INFINITY, usize::MAX);
-    for i in members {
-        if let Some(it) = items.get(i) {
-            let d = (pos(it) - mean).norm_squared();
-            if d < best.0 {
-                best = (d, i);
+    // Two passes in input order over one hash map of fixed-size cells (no list per voxel): the
+    // sums, then the member closest to the mean (ties to the earlier index).
+    struct Cell {
+        sum: Vector3<f64>,
+        n: usize,
+        best: (f64, usize),
+    }
+    let keys: Vec<[i64; 3]> = items.iter().map(|it| voxel_key(&pos(it), leaf_m)).collect();
+    let mut cells: FxHashMap<[i64; 3], Cell> =
+        FxHashMap::with_capacity_and_hasher(items.len() / 4, rustc_hash::FxBuildHasher);
+    for (it, key) in items.iter().zip(&keys) {
+        let c = cells.entry(*key).or_insert(Cell {
+            sum: Vector3::zeros(),
+            n: 0,
+            best: (f64::INFINITY, usize::MAX),
+        });
+        c.sum += pos(it);
+        c.n += 1;
+    }
+    for (i, (it, key)) in items.iter().zip(&keys).enumerate() {
+        if let Some(c) = cells.get_mut(key) {
+            let d = (pos(it) - c.sum / c.n.max(1) as f64).norm_squared();
+            if d < c.best.0 {
+                c.best = (d, i);
             }
         }
     }
-    best.1
+    let mut kept: Vec<([i64; 3], usize)> = cells.into_iter().map(|(k, c)| (k, c.best.1)).collect();
+    kept.sort_unstable_by_key(|(key, _)| *key);
+    kept.into_iter()
+        .filter_map(|(_, i)| items.get(i).cloned())
+        .collect()
 }
 
 #[cfg(test)]
