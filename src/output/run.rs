@@ -79,12 +79,17 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
     Ok(written)
 }
 
-/// Writes `<stem>.ply` and `<stem>.laz`; returns both paths.
+/// Writes `<stem>.ply` and `<stem>.laz` (side by side: LAZ compression is single-threaded);
+/// returns both paths.
 fn write_map(dir: &Path, stem: &str, cloud: &super::MapCloud) -> Result<Vec<PathBuf>> {
     let ply = dir.join(format!("{stem}.ply"));
-    super::ply::write(&ply, cloud)?;
     let laz = dir.join(format!("{stem}.laz"));
-    super::las::write(&laz, cloud)?;
+    let (p, l) = rayon::join(
+        || super::ply::write(&ply, cloud),
+        || super::las::write(&laz, cloud),
+    );
+    p?;
+    l?;
     Ok(vec![ply, laz])
 }
 
