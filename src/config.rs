@@ -84,6 +84,8 @@ impl Config {
             ("window.max_corr_dist_m", self.window.max_corr_dist_m),
             ("window.lidar_sigma_m", self.window.lidar_sigma_m),
             ("window.lidar_huber_sigmas", self.window.lidar_huber_sigmas),
+            ("window.lidar_gate_sigmas", self.window.lidar_gate_sigmas),
+            ("window.lidar_gate_min_m", self.window.lidar_gate_min_m),
             (
                 "window.first_rotation_sigma_rad",
                 self.window.first_rotation_sigma_rad,

@@ -9,6 +9,10 @@
 //! `sqrt(rho'(s_i))`), and [`Factor::residual`] returns rows whose squared norms are `rho(s_i)`,
 //! so the solver's cost `1/2 |r|^2` is exactly `1/2 sum_i rho(s_i)`.
 //!
+//! Outliers: before the factor is built, [`gate_correspondences`] drops matches beyond a robust
+//! multiple of the frame's median distance (scan-to-map's adaptive gate), re-evaluated at every
+//! correspondence search.
+//!
 //! Residuals, with `p_w = R p_b + t` and the perturbation `R Exp(dθ)`, `t + R dt`
 //! (`d p_w / d [dθ, dt] = [-R hat(p_b), R]`):
 //! - plane (eq. 12, centroid/normal form): `r = (n . (p_w - c)) / sigma`, one row;
@@ -55,6 +59,21 @@ impl Correspondence {
         match self {
             Correspondence::Plane { point_body, .. } | Correspondence::Line { point_body, .. } => {
                 point_body
+            }
+        }
+    }
+
+    /// Distance of `p_w` from the plane or line (m): the norm of the unwhitened residual.
+    fn distance_m(&self, p_w: &Vector3<f64>) -> f64 {
+        match self {
+            Correspondence::Plane {
+                centroid, normal, ..
+            } => normal.dot(&(p_w - centroid)).abs(),
+            Correspondence::Line {
+                point, direction, ..
+            } => {
+                let d = p_w - point;
+                (d - direction * direction.dot(&d)).norm()
             }
         }
     }
@@ -130,6 +149,40 @@ pub fn find_correspondences(
         .into_iter()
         .chain(plane_parts)
         .flatten()
+        .collect()
+}
+
+/// The outlier gate (scan-to-map's, `scan_to_map::ScanToMapParams::gate_sigmas`): keeps the
+/// correspondences whose point-to-plane / point-to-line distance at `world_from_body` is at
+/// most `gate_sigmas` robust standard deviations of this set's distances (1.4826 x their
+/// median), and never gates below `gate_min_m`. Order is preserved (deterministic). A wrong
+/// match (a neighbourhood straddling a corner, a plane fitted across a door frame) has a
+/// residual of decimetres; the Huber kernel bounds its weight but keeps a constant pull, which
+/// the window, unlike the single-pose solve, accumulates over keyframes.
+pub fn gate_correspondences(
+    matches: Vec<Correspondence>,
+    world_from_body: &Pose,
+    gate_sigmas: f64,
+    gate_min_m: f64,
+) -> Vec<Correspondence> {
+    let distances_m: Vec<f64> = matches
+        .iter()
+        .map(|m| {
+            let p_w = world_from_body.transform_point(&(*m.point_body()).into());
+            m.distance_m(&p_w.coords)
+        })
+        .collect();
+    let mut sorted = distances_m.clone();
+    sorted.sort_by(f64::total_cmp);
+    let Some(median_m) = sorted.get(sorted.len() / 2) else {
+        return matches;
+    };
+    let gate_m = (gate_sigmas * 1.4826 * median_m).max(gate_min_m);
+    matches
+        .into_iter()
+        .zip(distances_m)
+        .filter(|(_, d)| *d <= gate_m)
+        .map(|(m, _)| m)
         .collect()
 }
 
@@ -257,6 +310,54 @@ mod tests {
             Translation3::new(0.3, -0.2, 0.1),
             UnitQuaternion::from_euler_angles(0.1, -0.2, 0.4),
         ))
+    }
+
+    /// The gate keeps matches within `gate_sigmas` robust sigmas of the median distance, in
+    /// order, and uses the distance of the transformed point (plane: signed distance's
+    /// magnitude, line: perpendicular distance).
+    #[test]
+    fn gate_drops_far_matches_and_keeps_order() {
+        let plane = |x: f64| Correspondence::Plane {
+            point_body: Vector3::new(x, 0.0, 0.0),
+            centroid: Vector3::zeros(),
+            normal: Vector3::x(),
+        };
+        // Distances 0.01, -0.02, 0.015, 0.5 (outlier), 0.012 and a line at 0.3 m.
+        let line = Correspondence::Line {
+            point_body: Vector3::new(0.0, 0.3, 5.0),
+            point: Vector3::zeros(),
+            direction: Vector3::z(),
+        };
+        let all = vec![
+            plane(0.01),
+            plane(-0.02),
+            plane(0.015),
+            plane(0.5),
+            line,
+            plane(0.012),
+        ];
+        let kept = gate_correspondences(all.clone(), &Pose::identity(), 3.0, 0.01);
+        // Median distance 0.015 -> gate 3 * 1.4826 * 0.015 = 0.0667 m.
+        assert_eq!(kept, vec![all[0], all[1], all[2], all[5]]);
+        // The floor: with a tiny median the gate is gate_min_m.
+        let tight = vec![
+            plane(1e-4),
+            plane(2e-4),
+            plane(3e-4),
+            plane(0.009),
+            plane(0.02),
+        ];
+        let kept = gate_correspondences(tight.clone(), &Pose::identity(), 3.0, 0.01);
+        assert_eq!(kept, tight[..4].to_vec());
+        // A pose moves the points before the distances are taken: shifted by -0.3 m in y the
+        // line point lies on its line and is kept.
+        let shifted = Pose::from_parts(
+            Translation3::new(0.0, -0.3, 0.0),
+            UnitQuaternion::identity(),
+        );
+        let kept = gate_correspondences(all.clone(), &shifted, 3.0, 0.01);
+        assert_eq!(kept, vec![all[0], all[1], all[2], all[4], all[5]]);
+        assert!(gate_correspondences(Vec::new(), &shifted, 3.0, 0.01).is_empty());
     }
 
     /// In the quadratic region of the kernel the IRLS rows are the plain whitened residuals,

@@ -30,7 +30,7 @@
 //! deficient along that direction; the IMU factors and the prior carry it, so the solve stays
 //! well posed (no remapping needed here, unlike the single-pose solve).
 
-use super::lidar_factors::{KeyframeLidarFactor, find_correspondences};
+use super::lidar_factors::{KeyframeLidarFactor, find_correspondences, gate_correspondences};
 use super::local_map::{LocalMap, LocalMapParams};
 use crate::calib::ImuNoise;
 use crate::error::{Error, Result};
@@ -101,6 +101,14 @@ pub struct WindowParams {
     pub lidar_sigma_m: f64,
     /// Huber threshold on the whitened LiDAR residual (in sigmas).
     pub lidar_huber_sigmas: f64,
+    /// Outlier gate on the correspondences of each LiDAR factor, as in scan-to-map: matches
+    /// whose residual at the current estimate exceeds `lidar_gate_sigmas` robust standard
+    /// deviations (1.4826 x the median residual of that frame's matches) are left out. Huber
+    /// alone keeps a constant pull from wrong matches; on the corridor they turned the heading
+    /// by 0.5 degrees over the 55 m leg (docs/estimator.md).
+    pub lidar_gate_sigmas: f64,
+    /// The gate never goes below this (m).
+    pub lidar_gate_min_m: f64,
     /// Priors on the first keyframe (the world frame is the first body pose).
     pub first_rotation_sigma_rad: f64,
     pub first_position_sigma_m: f64,
@@ -129,6 +137,8 @@ impl Default for WindowParams {
             max_corr_dist_m: 1.0,
             lidar_sigma_m: 0.02,
             lidar_huber_sigmas: 3.0,
+            lidar_gate_sigmas: 3.0,
+            lidar_gate_min_m: 0.01,
             first_rotation_sigma_rad: 1e-4,
             first_position_sigma_m: 1e-4,
             first_velocity_sigma_m_s: 0.02,
@@ -163,8 +173,10 @@ pub struct WindowReport {
     pub lm_iterations: usize,
     pub initial_cost: f64,
     pub final_cost: f64,
-    /// LiDAR correspondences of the newest keyframe in the last round.
+    /// LiDAR correspondences of the newest keyframe in the last round (within the gate).
     pub lidar_matches: usize,
+    /// Correspondences of the newest keyframe left out by the outlier gate in the last round.
+    pub lidar_gated: usize,
     /// Preintegrations re-integrated because the bias moved.
     pub repropagated: usize,
     pub marginalized: bool,
@@ -391,6 +403,7 @@ impl SlidingWindow {
             initial_cost: 0.0,
             final_cost: 0.0,
             lidar_matches: 0,
+            lidar_gated: 0,
             repropagated: 0,
             marginalized: false,
             bias_sigma: None,
@@ -406,7 +419,7 @@ impl SlidingWindow {
         let mut last = None;
         for round in 0..self.params.rematch_rounds.max(1) {
             report.repropagated += self.repropagate();
-            let (mut problem, matches) = self.build(map)?;
+            let (mut problem, (matches, gated)) = self.build(map)?;
             let s: SolveReport = problem.solve(&lm)?;
             self.read_back(&problem);
             last = Some(problem);
@@ -416,6 +429,7 @@ impl SlidingWindow {
             report.final_cost = s.final_cost;
             report.lm_iterations += s.iterations;
             report.lidar_matches = matches;
+            report.lidar_gated = gated;
             report.rounds += 1;
         }
         if let (Some(p), Some(kf)) = (&last, self.keyframes.back()) {
@@ -438,8 +452,8 @@ impl SlidingWindow {
     }
 
     /// The window problem at the current estimates; also returns the newest keyframe's
-    /// LiDAR match count.
-    fn build(&self, map: &LocalMap) -> Result<(Problem, usize)> {
+    /// LiDAR match counts (kept, gated).
+    fn build(&self, map: &LocalMap) -> Result<(Problem, (usize, usize))> {
         let mut p = Problem::new();
         for kf in &self.keyframes {
             p.add_variable(pose_id(kf.seq), Value::Pose(kf.state.world_from_body));
@@ -556,8 +570,8 @@ impl SlidingWindow {
         Ok(())
     }
 
-    /// The LiDAR factor of features at `pose` (variable `seq`) against `map`; returns the
-    /// number of correspondences.
+    /// The LiDAR factor of features at `pose` (variable `seq`) against `map`, outlier-gated;
+    /// returns the numbers of correspondences kept and gated.
     fn add_lidar_factor(
         &self,
         p: &mut Problem,
@@ -566,24 +580,27 @@ impl SlidingWindow {
         planes: &[FeaturePoint],
         map: &LocalMap,
         pose: &crate::geom::Pose,
-    ) -> Result<usize> {
+    ) -> Result<(usize, usize)> {
+        let w = &self.params;
         let loss = Loss::Huber {
-            delta: self.params.lidar_huber_sigmas,
+            delta: w.lidar_huber_sigmas,
         };
-        let m = find_correspondences(edges, planes, map, pose, self.params.max_corr_dist_m);
+        let found = find_correspondences(edges, planes, map, pose, w.max_corr_dist_m);
+        let total = found.len();
+        let m = gate_correspondences(found, pose, w.lidar_gate_sigmas, w.lidar_gate_min_m);
         let n = m.len();
-        if let Some(f) = KeyframeLidarFactor::new(pose_id(seq), m, self.params.lidar_sigma_m, loss)
-        {
+        if let Some(f) = KeyframeLidarFactor::new(pose_id(seq), m, w.lidar_sigma_m, loss) {
             p.add_factor(Box::new(f), None)?;
         }
-        Ok(n)
+        Ok((n, total - n))
     }
 
-    /// One LiDAR factor per keyframe not already in the map; returns the newest's match count.
-    fn add_lidar(&self, p: &mut Problem, map: &LocalMap) -> Result<usize> {
-        let mut newest = 0;
+    /// One LiDAR factor per keyframe not already in the map; returns the newest's match
+    /// counts (kept, gated).
+    fn add_lidar(&self, p: &mut Problem, map: &LocalMap) -> Result<(usize, usize)> {
+        let mut newest = (0, 0);
         if map.is_empty() {
-            return Ok(0);
+            return Ok(newest);
         }
         for kf in self.keyframes.iter().filter(|k| !k.in_map) {
             let pose = kf.state.world_from_body;
