@@ -6,7 +6,8 @@
 //!   [`PreintParams`]),
 //! - bias random-walk factors ([`BiasRandomWalkFactor`]),
 //! - one [`KeyframeLidarFactor`] per keyframe (its merged edges and planes against the map,
-//!   correspondences re-found `rematch_rounds` times per solve at the current estimates),
+//!   correspondences re-found `rematch_rounds` times per solve at the current estimates and
+//!   outlier-gated as in scan-to-map, `lidar_gate_sigmas`),
 //! - the prior left by marginalizing the oldest keyframe (Schur complement, first-estimate
 //!   Jacobians: [`MarginalPriorFactor`] keeps its linearization point), or, while the first
 //!   keyframe is still in the window, priors on its pose (gauge), velocity (the start is still)
@@ -54,9 +55,9 @@ use std::collections::VecDeque;
 #[serde(rename_all = "snake_case")]
 pub enum OdometryMode {
     /// Sliding window over keyframes (needs an IMU; falls back to `scan_to_map` without one).
-    /// More accurate than `scan_to_map` on the office and street scenarios since it estimates
-    /// gravity, but it drifts on the degenerate corridor and costs 2-4x the CPU
-    /// (docs/estimator.md), so it is not the default.
+    /// With the LiDAR outlier gate more accurate than `scan_to_map` on the office and hall
+    /// scenarios and on par on the corridor, but worse on the street's end-to-end error and
+    /// 1.4-4x the CPU (docs/estimator.md), so it is not the default.
     Window,
     /// Single-pose scan-to-map per sweep, IMU used for prediction and deskew. The default: the
     /// most accurate mode measured on the simulator scenarios (docs/benchmarks.md).
