@@ -85,9 +85,11 @@ impl Buckets {
         keyed.sort_unstable();
         let mut cells = FxHashMap::default();
         let mut start = 0;
-        for (k, run) in keyed.chunk_by(|a, b| a.0 == b.0).map(|r| (r[0].0, r.len())) {
-            cells.insert(k, (start, start + run));
-            start += run;
+        for run in keyed.chunk_by(|a, b| a.0 == b.0) {
+            if let Some(&(k, _)) = run.first() {
+                cells.insert(k, (start, start + run.len()));
+            }
+            start += run.len();
         }
         let sorted = keyed
             .iter()
@@ -106,7 +108,12 @@ impl Buckets {
         for dx in -REACH..=REACH {
             for dy in -REACH..=REACH {
                 for dz in -REACH..=REACH {
-                    let k = [key[0] + dx, key[1] + dy, key[2] + dz];
+                    // saturating: a far-off (or corrupt) point's key may be at the i64 limit
+                    let k = [
+                        key[0].saturating_add(dx),
+                        key[1].saturating_add(dy),
+                        key[2].saturating_add(dz),
+                    ];
                     if let Some(&r) = self.cells.get(&k) {
                         out.push(r);
                     }
@@ -355,6 +362,20 @@ mod tests {
         assert!((blurry.wall_residual_m - 0.03).abs() < 0.005, "{blurry:?}");
         assert!(sharp.mean_map_entropy < blurry.mean_map_entropy - 0.9);
         assert!(sharp.mean_plane_variance_m2 < blurry.mean_plane_variance_m2 / 5.0);
+    }
+
+    #[test]
+    fn far_off_and_non_finite_points_are_skipped() {
+        let p = MapQualityParams::default();
+        let clean = map_quality(&wall(0.01), &p).unwrap();
+        let mut bad = wall(0.01);
+        bad.push(Vector3::new(1e30, -1e300, 0.0));
+        bad.push(Vector3::new(f64::NAN, 0.1, 0.1));
+        bad.push(Vector3::new(f64::INFINITY, 0.0, f64::NEG_INFINITY));
+        let q = map_quality(&bad, &p).unwrap();
+        assert_eq!(q.points, clean.points + 3);
+        assert_eq!(q.evaluated, clean.evaluated);
+        assert!((q.mean_map_entropy - clean.mean_map_entropy).abs() < 1e-12);
     }
 
     #[test]
