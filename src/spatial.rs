@@ -47,8 +47,8 @@ impl KnnIndex {
     }
 
     /// Up to `k` nearest neighbours of `q` within `max_dist2` (squared, inclusive), nearest
-    /// first, into `out` (cleared first). The same as the first ones of [`Self::nearest`]
-    /// that are that close, but the bound prunes the search.
+    /// first, into `out` (cleared first): the neighbours of [`Self::nearest`] that are that
+    /// close, with the bound pruning the search.
     pub fn nearest_within(&self, q: &[f64; 3], k: usize, max_dist2: f64, out: &mut Vec<Neighbour>) {
         out.clear();
         let (Some(tree), Some(k)) = (&self.tree, NonZeroUsize::new(k)) else {
@@ -67,18 +67,7 @@ impl KnnIndex {
 
     /// Up to `k` nearest neighbours of `q`, nearest first, into `out` (cleared first).
     pub fn nearest(&self, q: &[f64; 3], k: usize, out: &mut Vec<Neighbour>) {
-        out.clear();
-        let (Some(tree), Some(k)) = (&self.tree, NonZeroUsize::new(k)) else {
-            return;
-        };
-        let found = tree
-            .query(q)
-            .nearest_n::<SquaredEuclidean<f64>>(k)
-            .execute();
-        out.extend(found.into_iter().map(|n| Neighbour {
-            index: n.item as usize,
-            dist2: n.distance,
-        }));
+        self.nearest_within(q, k, f64::INFINITY, out);
     }
 }
 

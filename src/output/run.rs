@@ -145,15 +145,7 @@ fn run_json(
 
 fn timings_json(output: &RunOutput) -> serde_json::Value {
     let t = &output.timings;
-    let busy = t.decode_s
-        + t.sync_s
-        + t.deskew_s
-        + t.features_s
-        + t.merge_s
-        + t.odometry_s
-        + t.mapping_s
-        + t.loops_s
-        + t.output_s;
+    let busy = t.busy_s();
     let n = output.frames.len().max(1) as f64;
     let span = match (output.trajectory.first(), output.trajectory.last()) {
         (Some(a), Some(b)) => b.0.secs_since(a.0),

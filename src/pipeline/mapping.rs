@@ -13,6 +13,7 @@ use crate::error::Result;
 use crate::geom::Pose;
 use crate::io::spill::{SpillFile, codec};
 use crate::output::MapCloud;
+use crate::spatial::voxel_key;
 use crate::sync::Sweep;
 use crate::time::Stamp;
 use nalgebra::Point3;
@@ -87,10 +88,6 @@ pub struct GlobalMap {
     clouds: SpillFile,
 }
 
-fn voxel_of(p: &[f64; 3], voxel_m: f64) -> [i64; 3] {
-    p.map(|c| crate::spatial::floor_i64(c / voxel_m))
-}
-
 /// A keyframe point placed in the world: its voxel, world position and record.
 type Placed = ([i64; 3], [f64; 3], KeyPoint);
 
@@ -135,7 +132,7 @@ impl GlobalMap {
                 }
                 let b = lidar.body_from_lidar * l;
                 let b = [b.x, b.y, b.z];
-                if seen.insert(voxel_of(&b, self.params.voxel_m)) {
+                if seen.insert(voxel_key(&b.into(), self.params.voxel_m)) {
                     KeyPoint {
                         xyz: [b[0] as f32, b[1] as f32, b[2] as f32],
                         intensity: p.intensity,
@@ -185,7 +182,7 @@ impl GlobalMap {
                             let b = Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
                             let w = world_from_body * b;
                             let w = [w.x, w.y, w.z];
-                            (voxel_of(&w, voxel_m), w, p)
+                            (voxel_key(&w.into(), voxel_m), w, p)
                         })
                         .collect()
                 })

@@ -161,6 +161,20 @@ pub struct StageTimings {
 }
 
 impl StageTimings {
+    /// The stage times summed (`window_s` is not added: the window runs inside the odometry
+    /// and mapping stages).
+    pub fn busy_s(&self) -> f64 {
+        self.decode_s
+            + self.sync_s
+            + self.deskew_s
+            + self.features_s
+            + self.merge_s
+            + self.odometry_s
+            + self.mapping_s
+            + self.loops_s
+            + self.output_s
+    }
+
     /// Adds another thread's stage times.
     pub fn add(&mut self, other: &StageTimings) {
         self.decode_s += other.decode_s;
