@@ -33,6 +33,11 @@ pub struct DeskewParams {
     pub mode: DeskewMode,
     /// Resolution of the motion table the points are interpolated from.
     pub table_step_s: f64,
+    /// Sweep `j` is deskewed from the motion state after sweep `j - 1 - state_lag_sweeps`,
+    /// carried forward by the IMU, so its deskew and features run while the estimator solves
+    /// the sweeps in between (`pipeline::front_end`; 0: from the previous sweep's state, no
+    /// overlap).
+    pub state_lag_sweeps: usize,
 }
 
 impl Default for DeskewParams {
@@ -40,6 +45,7 @@ impl Default for DeskewParams {
         DeskewParams {
             mode: DeskewMode::Imu,
             table_step_s: 0.002,
+            state_lag_sweeps: 1,
         }
     }
 }
@@ -90,6 +96,25 @@ impl MotionTable {
             // Pose at t in the start frame, then into the end frame.
             end_from_start * interpolate(&Pose::identity(), start_from_end, s)
         })
+    }
+
+    /// `self(t) * other(t)^-1` on this table's grid: moves a point that `other` deskewed to
+    /// where `self` would have put it (both tables in the same frame).
+    pub fn relative_to(&self, other: &MotionTable) -> MotionTable {
+        let end_from_body = self
+            .end_from_body
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                let t = Stamp(self.t0.0.saturating_add(i as i64 * self.step_ns));
+                e * other.end_from_body_at(t).inverse()
+            })
+            .collect();
+        MotionTable {
+            t0: self.t0,
+            step_ns: self.step_ns,
+            end_from_body,
+        }
     }
 
     /// `end_from_body(t)`; clamped to the table's span (points slightly outside it keep the

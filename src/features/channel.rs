@@ -2,6 +2,7 @@
 //! per-sector caps. See the parent module docs for the method.
 
 use super::FeatureLabel;
+use crate::spatial::sym3_eigenvalues;
 use nalgebra::{Matrix3, Vector3};
 
 /// The per-channel thresholds, shared by both LiDAR kinds (built from their params).
@@ -132,48 +133,6 @@ impl Window {
         let r = self.dir.dot(&(self.scatter * self.dir));
         r > 0.0 && self.scatter.trace() - r < ratio * r + dev_m * dev_m
     }
-}
-
-/// Eigenvalues of a symmetric positive semi-definite 3x3 matrix (a scatter matrix), descending.
-///
-/// The largest root of the characteristic polynomial `l^3 - a l^2 + b l - c` by Newton's method
-/// from the Laguerre-Samuelson bound `(a + 2 sqrt(a^2 - 3b)) / 3` (the mean of the roots plus
-/// `sqrt(2)` times their spread: an upper bound, exact for a straight run and off by only the
-/// second order for a nearly straight one; from the right of the largest root of a cubic with
-/// real roots Newton converges monotonically), then the other two from the remaining
-/// quadratic. No trigonometry: this runs once or more per point of every sweep, and from that
-/// start Newton needs two or three steps. Accurate to about 1e-9 of the largest eigenvalue
-/// (the determinant of a nearly straight run limits the two small ones), far below the
-/// straightness thresholds.
-pub(crate) fn sym3_eigenvalues(m: &Matrix3<f64>) -> [f64; 3] {
-    let a = m.trace();
-    let b = m[(0, 0)] * m[(1, 1)] + m[(0, 0)] * m[(2, 2)] + m[(1, 1)] * m[(2, 2)]
-        - m[(0, 1)] * m[(1, 0)]
-        - m[(0, 2)] * m[(2, 0)]
-        - m[(1, 2)] * m[(2, 1)];
-    let c = m.determinant();
-    if a <= 0.0 {
-        return [a.max(0.0), 0.0, 0.0];
-    }
-    let mut l = ((a + 2.0 * (a * a - 3.0 * b).max(0.0).sqrt()) / 3.0).min(a);
-    for _ in 0..64 {
-        let p = ((l - a) * l + b) * l - c;
-        let dp = (3.0 * l - 2.0 * a) * l + b;
-        if dp <= 0.0 {
-            break;
-        }
-        let step = p / dp;
-        l -= step;
-        // after a step of `d` the error is about `d^2 / (l1 - l2)`: far below 1e-11 a
-        if step.abs() <= 1e-11 * a {
-            break;
-        }
-    }
-    let rest = a - l;
-    let prod = if l > 0.0 { c / l } else { 0.0 };
-    let disc = (rest * rest - 4.0 * prod).max(0.0).sqrt();
-    let l2 = 0.5 * (rest + disc);
-    [l, l2, rest - l2]
 }
 
 /// Largest two scatter eigenvalues of a run of points and its principal direction.
@@ -520,57 +479,5 @@ fn keep_best<T>(v: &mut Vec<T>, cap: usize, cmp: impl Fn(&T, &T) -> std::cmp::Or
     } else if v.len() > cap {
         v.select_nth_unstable_by(cap - 1, &cmp);
         v.truncate(cap);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// nalgebra's eigenvalues of `m`, descending (the reference).
-    fn reference_eigenvalues(m: &Matrix3<f64>) -> Vec<f64> {
-        let mut want: Vec<f64> = nalgebra::SymmetricEigen::new(*m)
-            .eigenvalues
-            .iter()
-            .copied()
-            .collect();
-        want.sort_by(|a, b| b.total_cmp(a));
-        want
-    }
-
-    #[test]
-    fn closed_form_eigenvalues_match_nalgebra() {
-        let m = Matrix3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 0.01);
-        let want = reference_eigenvalues(&m);
-        let got = sym3_eigenvalues(&m);
-        for (g, w) in got.iter().zip(&want) {
-            assert!((g - w).abs() < 1e-12, "{got:?} vs {want:?}");
-        }
-        // scatter matrices of every shape (line, plane, blob, near-degenerate), PSD
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut unit = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        for k in 0..2000 {
-            let scale = [1.0, 1e-2, 1e-4][k % 3];
-            let v =
-                Matrix3::from_fn(|i, j| unit() * if j == 0 { 1.0 } else { scale * (i + 1) as f64 });
-            let m = v * v.transpose();
-            let want = reference_eigenvalues(&m);
-            let got = sym3_eigenvalues(&m);
-            for (g, w) in got.iter().zip(&want) {
-                assert!((g - w).abs() < 1e-8 * want[0], "{m:?}: {got:?} vs {want:?}");
-            }
-        }
-        // a straight run: one eigenvalue, two (near) zeros
-        let line = Vector3::new(1.0, 2.0, 3.0);
-        let e = sym3_eigenvalues(&(line * line.transpose()));
-        assert!(
-            (e[0] - 14.0).abs() < 1e-9 && e[1].abs() < 1e-6 && e[2].abs() < 1e-6,
-            "{e:?}"
-        );
     }
 }

@@ -16,7 +16,7 @@
 //! `E[p p^T] - E[p] E[p]^T`. Over at most 200 m of range the cancellation error of that form is
 //! far below the squared range noise.
 
-use super::channel::sym3_eigenvalues;
+use crate::spatial::sym3_eigenvalues;
 use nalgebra::{Matrix3, Vector3};
 use rustc_hash::FxHashMap;
 

@@ -6,6 +6,7 @@
 use super::mapping::GlobalMap;
 use super::report::{StageTimings, Stopwatch};
 use crate::calib::Rig;
+use crate::deskew::{MotionTable, deskew_points};
 use crate::error::Result;
 use crate::geom::Pose;
 use crate::graph::LoopClosure;
@@ -19,6 +20,8 @@ pub(crate) const KEYFRAME_QUEUE: usize = 4;
 /// A keyframe for the back end: its deskewed sweep and its odometry pose.
 pub(crate) struct KeyframeJob {
     pub sweep: Sweep,
+    /// Body-frame correction of the sweep's deskew (`Pipeline::redeskew`), if any.
+    pub correction: Option<MotionTable>,
     pub world_from_body: Pose,
 }
 
@@ -44,8 +47,15 @@ impl BackEnd {
     /// Processes keyframes until the sender hangs up. A map error (spilling keyframe clouds to
     /// disk) ends the run; a failed loop-closure solve is reported, not fatal.
     pub(crate) fn run(mut self, rig: &Rig, jobs: Receiver<KeyframeJob>) -> Result<BackEnd> {
-        for job in jobs {
+        for mut job in jobs {
             let mut clock = Stopwatch::start();
+            if let Some(c) = &job.correction {
+                for sp in &mut job.sweep.lidars {
+                    if let Some(lidar) = rig.lidar(sp.sensor) {
+                        deskew_points(&mut sp.points, &lidar.body_from_lidar, c);
+                    }
+                }
+            }
             self.map
                 .add_keyframe(&job.sweep, rig, &job.world_from_body)?;
             self.timings.mapping_s += clock.lap();

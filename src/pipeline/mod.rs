@@ -2,8 +2,16 @@
 //! prediction, per-point deskew, feature extraction per LiDAR, bad-frame rejection and merge,
 //! scan-to-map odometry, keyframes and maps. Every stage is one call; the math lives in the
 //! stage modules.
+//!
+//! Four threads, each fed in order through a bounded queue: `reader` (decode and sync),
+//! `front_end` (deskew, features, merge; one sweep ahead, deskewing from a lagged state that
+//! the estimator corrects), the estimator here (prediction, registration, sliding window,
+//! local map) and `back_end` (global map, loop closure). Only the motion state flows back, to
+//! the front end, always the state after a fixed earlier sweep: the outputs do not depend on
+//! how the threads interleave.
 
 mod back_end;
+mod front_end;
 pub mod mapping;
 pub mod motion;
 mod reader;
@@ -13,14 +21,14 @@ use crate::bag::SensorStream;
 use crate::calib::{LidarCalib, Rig, SensorId};
 use crate::config::Config;
 use crate::decode::{self, ImuSample};
-use crate::deskew::deskew_points;
+use crate::deskew::MotionTable;
 use crate::error::{Error, Result};
-use crate::features::{FeatureSet, extract_features};
+use crate::features::FeatureSet;
 use crate::geom::Pose;
 use crate::graph::{LoopClosure, LoopReport};
 use crate::imu::{ImuMeasurement, initialize};
 use crate::keyframe::KeyframeSelector;
-use crate::merge::{MergedFrame, merge_features, report_bad_frames};
+use crate::merge::MergedFrame;
 use crate::odometry::{
     LocalMap, OdometryMode, ScanToMapResult, SlidingWindow, WindowReport, scan_to_map,
 };
@@ -28,11 +36,11 @@ use crate::report::Reporter;
 use crate::sync::Sweep;
 use crate::time::Stamp;
 use back_end::{BackEnd, KeyframeJob};
+use front_end::{MotionStates, PreparedSweep};
 use mapping::GlobalMap;
 use motion::{MotionModel, Prediction};
-use rayon::prelude::*;
 use report::{FrameReport, RunStatus, StageTimings, Stopwatch};
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::sync::mpsc::{Receiver, Sender, SyncSender, channel, sync_channel};
 
 /// What to run (CLI options, not tuning).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -87,20 +95,31 @@ pub fn run(
     let mut pipeline = Pipeline::new(rig, config, motion);
     let span = stream_span(stream);
     let reader_rig = pipeline.rig.clone();
+    let front_rig = pipeline.rig.clone();
     let back_rig = pipeline.rig.clone();
-    let (read, back, estimated) = std::thread::scope(|scope| {
+    let (state_tx, after_each_sweep) = channel();
+    let states = MotionStates {
+        initial: pipeline.motion.clone(),
+        after_each_sweep,
+    };
+    let (read, front, back, estimated) = std::thread::scope(|scope| {
         let named = |name: &str| std::thread::Builder::new().name(format!("mmslam-{name}"));
         let (sweep_tx, sweeps) = sync_channel(reader::SWEEP_QUEUE);
         let reader = named("reader").spawn_scoped(scope, || {
             reader::read_sweeps(stream, &reader_rig, &id_map, config, sweep_tx)
         });
+        let (frame_tx, frames) = sync_channel(front_end::FRAME_QUEUE);
+        let front = named("front-end").spawn_scoped(scope, move || {
+            front_end::prepare_sweeps(&front_rig, config, states, sweeps, frame_tx)
+        });
         let (keyframe_tx, keyframes) = sync_channel(back_end::KEYFRAME_QUEUE);
         let back =
             named("back-end").spawn_scoped(scope, move || back_end.run(&back_rig, keyframes));
-        let estimated = match (&reader, &back) {
-            (Ok(_), Ok(_)) => estimate(
+        let estimated = match (&reader, &front, &back) {
+            (Ok(_), Ok(_), Ok(_)) => estimate(
                 &mut pipeline,
-                sweeps,
+                frames,
+                &state_tx,
                 &keyframe_tx,
                 options,
                 span,
@@ -110,21 +129,27 @@ pub fn run(
             _ => Err(Error::Internal("could not start the run's threads".into())),
         };
         drop(keyframe_tx);
+        drop(state_tx);
         (
             joined(reader, "reader"),
+            joined(front, "front-end"),
             joined(back, "back-end"),
             estimated,
         )
     });
     let read = read?;
+    let front = front?;
     let back = back?;
-    // An estimator error first: a back end that stopped early because of it says less.
+    // An estimator error first: a front or back end that stopped early because of it says
+    // less. A front-end error (a sweep's IMU) ended the estimator's input early.
     estimated?;
+    let front = front?;
     let back = back?;
     reporter.extend(read.sync);
     reporter.extend(read.decode);
+    reporter.extend(front.reporter);
     reporter.extend(back.reporter);
-    for t in [&read.timings, &back.timings] {
+    for t in [&read.timings, &front.timings, &back.timings] {
         pipeline.timings.add(t);
     }
     let mut output = pipeline.finish(back.map, back.loops);
@@ -146,20 +171,25 @@ fn joined<T>(
 /// The estimator's loop: every sweep from the reader through the per-sweep pipeline, keyframes
 /// on to the back end. Returns when the reader is done, `max_sweeps` is reached or a stage
 /// fails (dropping `sweeps` then stops the reader).
+#[allow(clippy::too_many_arguments)]
 fn estimate(
     pipeline: &mut Pipeline<'_>,
-    sweeps: Receiver<Sweep>,
+    prepared: Receiver<PreparedSweep>,
+    states: &Sender<MotionModel>,
     keyframes: &SyncSender<KeyframeJob>,
     options: &RunOptions,
     span: Option<(Stamp, Stamp)>,
     reporter: &mut Reporter,
     progress: &mut dyn FnMut(f64),
 ) -> Result<()> {
-    for sweep in sweeps {
+    for p in prepared {
         if let Some((a, b)) = span {
-            progress(sweep.end.secs_since(a) / b.secs_since(a).max(1e-9));
+            progress(p.sweep.end.secs_since(a) / b.secs_since(a).max(1e-9));
         }
-        if let Some(job) = pipeline.process(sweep, reporter)?
+        let job = pipeline.process(p, reporter)?;
+        // The front end deskews later sweeps from this state (it may have stopped: ignored).
+        let _ = states.send(pipeline.motion.clone());
+        if let Some(job) = job
             && keyframes.send(job).is_err()
         {
             // The back end stopped: its error is reported by the caller.
@@ -211,22 +241,25 @@ impl<'a> Pipeline<'a> {
         }
     }
 
-    /// One sweep (paper Fig. 2, left to right); a keyframe comes back for the back end (global
-    /// map and loop closure).
+    /// One sweep (paper Fig. 2, left to right, from the merged frame on; the stages before it
+    /// ran in `front_end`); a keyframe comes back for the back end (global map and loop
+    /// closure).
     fn process(
         &mut self,
-        mut sweep: Sweep,
+        prepared: PreparedSweep,
         reporter: &mut Reporter,
     ) -> Result<Option<KeyframeJob>> {
+        // deskewed, features extracted and merged by `front_end`
+        let PreparedSweep {
+            sweep,
+            features,
+            mut frame,
+            deskewed_with,
+        } = prepared;
         let mut clock = Stopwatch::start();
-        let prediction = self.motion.predict(&sweep, &self.config.deskew)?;
-        self.deskew(&mut sweep, &prediction);
+        let prediction = self.motion.predict(&sweep)?;
+        let correction = self.redeskew(&sweep, &mut frame, &deskewed_with)?;
         self.timings.deskew_s += clock.lap();
-        let features = self.extract(&sweep);
-        self.timings.features_s += clock.lap();
-        let frame = merge_features(&features, &self.rig, sweep.end, &self.config.merge)?;
-        report_bad_frames(&frame, &self.rig, reporter);
-        self.timings.merge_s += clock.lap();
         let mut estimate = self.register(&frame, &prediction);
         self.buffer_imu(&prediction);
         self.correct_motion(&sweep, &frame, &prediction, &mut estimate)?;
@@ -237,33 +270,34 @@ impl<'a> Pipeline<'a> {
         self.record_state(window);
         Ok(keyframe.then_some(KeyframeJob {
             sweep,
+            correction,
             world_from_body: estimate.world_from_body,
         }))
     }
 
-    fn deskew(&self, sweep: &mut Sweep, prediction: &Prediction) {
-        for sp in &mut sweep.lidars {
-            if let Some(lidar) = self.rig.lidar(sp.sensor) {
-                deskew_points(&mut sp.points, &lidar.body_from_lidar, &prediction.motion);
-            }
+    /// The front end deskewed from a lagged state (`front_end`): the merged frame's points
+    /// move to where the deskew from the current state puts them, so the registration sees
+    /// the same deskew as without the lag (the lagged one only chose the features). The
+    /// correction comes back for the sweep's full points (applied by the back end, for
+    /// keyframes). `None` without a lag: the front end used this state.
+    fn redeskew(
+        &self,
+        sweep: &Sweep,
+        frame: &mut MergedFrame,
+        deskewed_with: &MotionTable,
+    ) -> Result<Option<MotionTable>> {
+        if self.config.deskew.state_lag_sweeps == 0 {
+            return Ok(None);
         }
-    }
-
-    /// Features of every LiDAR in its own frame (in parallel over LiDARs, collected in order).
-    fn extract(&self, sweep: &Sweep) -> Vec<FeatureSet> {
-        sweep
-            .lidars
-            .par_iter()
-            .filter_map(|sp| {
-                let lidar = self.rig.lidar(sp.sensor)?;
-                Some(extract_features(
-                    sp.sensor,
-                    lidar.kind,
-                    &sp.points,
-                    &self.config.features,
-                ))
-            })
-            .collect()
+        let exact = self.motion.deskew_table(sweep, &[], &self.config.deskew)?;
+        let correction = exact.relative_to(deskewed_with);
+        for p in frame.edges.iter_mut().chain(frame.planes.iter_mut()) {
+            p.xyz = correction
+                .end_from_body_at(p.t)
+                .transform_point(&p.xyz.into())
+                .coords;
+        }
+        Ok(Some(correction))
     }
 
     /// Scan-to-map against the local map; the first sweep only seeds the map.

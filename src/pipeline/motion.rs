@@ -24,8 +24,6 @@ use nalgebra::Vector3;
 pub struct Prediction {
     /// Predicted body pose at the sweep end.
     pub world_from_body: Pose,
-    /// `end_from_body(t)` for every point time of the sweep.
-    pub motion: MotionTable,
     /// IMU samples converted to SI body-frame measurements for this sweep.
     pub imu: Vec<ImuMeasurement>,
 }
@@ -76,11 +74,30 @@ impl MotionModel {
         MotionModel::ConstantVelocity(ConstantVelocity::default())
     }
 
-    /// Predicts the pose at the sweep end and the deskew table of the sweep.
-    pub fn predict(&self, sweep: &Sweep, params: &DeskewParams) -> Result<Prediction> {
+    /// Predicts the pose at the sweep end (the registration's initial guess).
+    pub fn predict(&self, sweep: &Sweep) -> Result<Prediction> {
         match self {
-            MotionModel::Inertial(m) => m.predict(sweep, params),
-            MotionModel::ConstantVelocity(m) => Ok(m.predict(sweep, params)),
+            MotionModel::Inertial(m) => m.predict(sweep),
+            MotionModel::ConstantVelocity(m) => Ok(m.predict(sweep)),
+        }
+    }
+
+    /// The deskew table of `sweep`: `end_from_body(t)` over the sweep. The model's state may
+    /// be older than the previous sweep (`pipeline::front_end`); `earlier_imu` then holds the
+    /// IMU samples of the sweeps in between, in time order (samples at or after the first of
+    /// `sweep.imu` are ignored), and the IMU carries the state across them.
+    pub fn deskew_table(
+        &self,
+        sweep: &Sweep,
+        earlier_imu: &[ImuSample],
+        params: &DeskewParams,
+    ) -> Result<MotionTable> {
+        if params.mode == DeskewMode::Off {
+            return Ok(MotionTable::identity(sweep.end));
+        }
+        match self {
+            MotionModel::Inertial(m) => m.deskew_table(sweep, earlier_imu, params),
+            MotionModel::ConstantVelocity(m) => Ok(m.deskew_table(sweep, params)),
         }
     }
 
@@ -149,23 +166,45 @@ impl Inertial {
         to_measurements(samples, &self.calib, self.accel_scale).0
     }
 
-    fn predict(&self, sweep: &Sweep, params: &DeskewParams) -> Result<Prediction> {
+    fn predict(&self, sweep: &Sweep) -> Result<Prediction> {
         let imu = self.measurements(&sweep.imu);
         let (t0, state) = self.start_state(sweep);
-        let t_begin = t0.min(sweep.start);
         let track = ImuTrack::new(&imu, t0, sweep.end, &state, self.gravity)?;
-        let world_from_end = track.world_from_body(sweep.end);
-        let motion = match params.mode {
-            DeskewMode::Off => MotionTable::identity(sweep.end),
-            _ => MotionTable::from_fn(t_begin, sweep.end, params.table_step_s, |t| {
-                world_from_end.inverse() * track.world_from_body(t)
-            }),
-        };
         Ok(Prediction {
-            world_from_body: world_from_end,
-            motion,
+            world_from_body: track.world_from_body(sweep.end),
             imu,
         })
+    }
+
+    fn deskew_table(
+        &self,
+        sweep: &Sweep,
+        earlier_imu: &[ImuSample],
+        params: &DeskewParams,
+    ) -> Result<MotionTable> {
+        // Consecutive sweeps share their bracketing samples: the earlier ones are kept in
+        // strictly increasing time and before this sweep's first.
+        let first = sweep.imu.first().map(|s| s.t);
+        let mut samples: Vec<ImuSample> = Vec::with_capacity(earlier_imu.len() + sweep.imu.len());
+        for s in earlier_imu {
+            if first.is_none_or(|f| s.t < f) && samples.last().is_none_or(|l| s.t > l.t) {
+                samples.push(*s);
+            }
+        }
+        samples.extend_from_slice(&sweep.imu);
+        let imu = self.measurements(&samples);
+        let (t0, state) = self.start_state(sweep);
+        let track = ImuTrack::new(&imu, t0, sweep.end, &state, self.gravity)?;
+        let world_from_end = track.world_from_body(sweep.end);
+        // From the state's time when it is earlier than the sweep start (a lagged state's
+        // table also covers the sweeps in between; unused, but the grid stays the same).
+        let t_begin = t0.min(sweep.start);
+        Ok(MotionTable::from_fn(
+            t_begin,
+            sweep.end,
+            params.table_step_s,
+            |t| world_from_end.inverse() * track.world_from_body(t),
+        ))
     }
 
     fn correct(&mut self, sweep: &Sweep, prediction: &Prediction, corrected: &Pose) {
@@ -202,36 +241,36 @@ impl Inertial {
 }
 
 impl ConstantVelocity {
-    fn predict(&self, sweep: &Sweep, params: &DeskewParams) -> Prediction {
-        let Some((t_last, last)) = self.last else {
-            return Prediction {
-                world_from_body: Pose::identity(),
-                motion: MotionTable::identity(sweep.end),
-                imu: Vec::new(),
-            };
-        };
+    /// The body motion over `secs` at the current rate.
+    fn delta(&self, secs: f64) -> Pose {
         let (w, v) = self.rate.unwrap_or_default();
-        let delta = |secs: f64| {
-            Pose::from_parts(
-                (v * secs).into(),
-                nalgebra::UnitQuaternion::from_scaled_axis(w * secs),
-            )
-        };
-        let world_from_end = last * delta(sweep.end.secs_since(t_last));
-        let motion = match params.mode {
-            DeskewMode::Off => MotionTable::identity(sweep.end),
-            _ => MotionTable::constant_velocity(
-                sweep.start,
-                sweep.end,
-                &delta(sweep.duration_s()),
-                params.table_step_s,
-            ),
+        Pose::from_parts(
+            (v * secs).into(),
+            nalgebra::UnitQuaternion::from_scaled_axis(w * secs),
+        )
+    }
+
+    fn predict(&self, sweep: &Sweep) -> Prediction {
+        let world_from_body = match self.last {
+            Some((t_last, last)) => last * self.delta(sweep.end.secs_since(t_last)),
+            None => Pose::identity(),
         };
         Prediction {
-            world_from_body: world_from_end,
-            motion,
+            world_from_body,
             imu: Vec::new(),
         }
+    }
+
+    fn deskew_table(&self, sweep: &Sweep, params: &DeskewParams) -> MotionTable {
+        if self.last.is_none() {
+            return MotionTable::identity(sweep.end);
+        }
+        MotionTable::constant_velocity(
+            sweep.start,
+            sweep.end,
+            &self.delta(sweep.duration_s()),
+            params.table_step_s,
+        )
     }
 
     fn correct(&mut self, t: Stamp, corrected: &Pose) {
