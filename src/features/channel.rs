@@ -61,31 +61,31 @@ const STRAIGHT_SIGMAS: f64 = 1.5;
 /// arms of length `a` has `l2 = a^2 / 24`: with sigma = 3 cm, arms of 0.4 m clear 2 sigma.
 const BENT_SIGMAS: f64 = 2.0;
 
-/// Running sums for O(1) window scatter matrices, and the positions for chord directions.
-struct Prefix {
-    s1: Vec<Vector3<f64>>,
-    s2: Vec<Matrix3<f64>>,
-    p: Vec<Vector3<f64>>,
+/// Running sums for O(1) window scatter matrices (one record per prefix: the coordinate sums
+/// and the six distinct second moments, relative to the first point so they stay well
+/// conditioned), and the channel's points for chord directions.
+struct Prefix<'a> {
+    sums: Vec<[f64; 9]>,
+    pts: &'a [ChannelPt],
 }
 
-impl Prefix {
-    fn new(pts: &[ChannelPt]) -> Prefix {
-        // Relative to the first point, so the sums stay well conditioned.
+impl<'a> Prefix<'a> {
+    fn new(pts: &'a [ChannelPt]) -> Prefix<'a> {
         let origin = pts.first().map(|c| c.p).unwrap_or_else(Vector3::zeros);
-        let mut s1 = Vec::with_capacity(pts.len() + 1);
-        let mut s2 = Vec::with_capacity(pts.len() + 1);
-        let (mut a, mut b) = (Vector3::zeros(), Matrix3::zeros());
-        s1.push(a);
-        s2.push(b);
+        let mut sums = Vec::with_capacity(pts.len() + 1);
+        let mut acc = [0.0; 9];
+        sums.push(acc);
         for c in pts {
-            let d = c.p - origin;
-            a += d;
-            b += d * d.transpose();
-            s1.push(a);
-            s2.push(b);
+            let [x, y, z] = (c.p - origin).into();
+            for (a, v) in acc
+                .iter_mut()
+                .zip([x, y, z, x * x, x * y, x * z, y * y, y * z, z * z])
+            {
+                *a += v;
+            }
+            sums.push(acc);
         }
-        let p = pts.iter().map(|c| c.p).collect();
-        Prefix { s1, s2, p }
+        Prefix { sums, pts }
     }
 
     /// The scatter matrix of points `lo..=hi` and the chord direction from the first to the
@@ -93,13 +93,23 @@ impl Prefix {
     /// direction for the grazing test of a bent one). `None` if degenerate.
     fn window(&self, lo: usize, hi: usize) -> Option<Window> {
         let n = (hi + 1).checked_sub(lo)? as f64;
-        let m1 = (self.s1.get(hi + 1)? - self.s1.get(lo)?) / n;
-        let m2 = (self.s2.get(hi + 1)? - self.s2.get(lo)?) / n;
-        let dir = (self.p.get(hi)? - self.p.get(lo)?).try_normalize(1e-12)?;
-        Some(Window {
-            scatter: m2 - m1 * m1.transpose(),
-            dir,
-        })
+        let (a, b) = (self.sums.get(hi + 1)?, self.sums.get(lo)?);
+        let m: [f64; 9] = std::array::from_fn(|k| (a[k] - b[k]) / n);
+        let [x, y, z, xx, xy, xz, yy, yz, zz] = m;
+        let (sxy, sxz, syz) = (xy - x * y, xz - x * z, yz - y * z);
+        let scatter = Matrix3::new(
+            xx - x * x,
+            sxy,
+            sxz,
+            sxy,
+            yy - y * y,
+            syz,
+            sxz,
+            syz,
+            zz - z * z,
+        );
+        let dir = (self.pts.get(hi)?.p - self.pts.get(lo)?.p).try_normalize(1e-12)?;
+        Some(Window { scatter, dir })
     }
 
     /// The scatter eigenvalues and chord direction of points `lo..=hi`.
