@@ -10,11 +10,11 @@
 
 use super::LoopParams;
 use super::pose_graph::PoseGraph;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::geom::Pose;
 use crate::geom::pose::quat_xyzw;
 use crate::registration::kdtree::KdTree;
-use crate::registration::{gicp, point_to_plane, voxel};
+use crate::registration::{RegistrationResult, gicp, point_to_plane, voxel};
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -176,6 +176,34 @@ fn rejection(r: &LoopRecord, converged: bool, p: &LoopParams) -> Option<String> 
     None
 }
 
+/// The query keyframe's cloud, registered to the submap and then to the candidate alone: for
+/// GICP prepared once per stage (downsampling and covariances) for both.
+struct Registration<'a> {
+    source: &'a [Vector3<f64>],
+    gicp_source: Option<Result<Vec<gicp::PreparedCloud>>>,
+    p: &'a LoopParams,
+}
+
+impl<'a> Registration<'a> {
+    fn new(source: &'a [Vector3<f64>], p: &'a LoopParams) -> Self {
+        let gicp_source = (p.method == LoopRegistration::Gicp)
+            .then(|| gicp::prepare_stages(source, &p.registration));
+        Registration {
+            source,
+            gicp_source,
+            p,
+        }
+    }
+
+    fn align(&self, target: &[Vector3<f64>], init: &Pose) -> Result<RegistrationResult> {
+        match &self.gicp_source {
+            Some(Ok(s)) => gicp::align_prepared_source(target, s, init, &self.p.registration),
+            Some(Err(e)) => Err(Error::Input(e.to_string())),
+            None => point_to_plane::align(target, self.source, init, &self.p.registration),
+        }
+    }
+}
+
 /// Verifies `candidate` for keyframe `query` (whose body-frame cloud is `source`; the clouds of
 /// earlier keyframes come from `clouds`); the record says whether it holds and why not. Fails
 /// only when a stored cloud cannot be read.
@@ -195,13 +223,8 @@ pub fn verify<C: KeyframeClouds + ?Sized>(
     let guess = cn.estimate.inverse() * qn.estimate;
     let newest = query.saturating_sub(1);
     let target = submap(graph, clouds, c.index, newest, p)?;
-    let result = match p.method {
-        LoopRegistration::Gicp => gicp::align(&target, source, &guess, &p.registration),
-        LoopRegistration::PointToPlane => {
-            point_to_plane::align(&target, source, &guess, &p.registration)
-        }
-    };
-    let r = match result {
+    let registration = Registration::new(source, p);
+    let r = match registration.align(&target, &guess) {
         Ok(r) => r,
         Err(e) => {
             rec.reason = Some(format!("registration failed: {e}"));
@@ -225,7 +248,7 @@ pub fn verify<C: KeyframeClouds + ?Sized>(
     rec.candidate_from_query_quat_xyzw = quat_xyzw(&m);
     rec.reason = match rejection(&rec, r.converged, p) {
         Some(reason) => Some(reason),
-        None => disagreement(clouds.cloud(c.index)?.as_deref(), source, &m, p),
+        None => disagreement(clouds.cloud(c.index)?.as_deref(), &registration, &m, p),
     };
     rec.accepted = rec.reason.is_none();
     Ok(rec)
@@ -236,18 +259,12 @@ pub fn verify<C: KeyframeClouds + ?Sized>(
 /// registration off; the single keyframe's own cloud is not. `None` when both agree.
 fn disagreement(
     candidate_cloud: Option<&[Vector3<f64>]>,
-    source: &[Vector3<f64>],
+    registration: &Registration<'_>,
     submap_result: &Pose,
     p: &LoopParams,
 ) -> Option<String> {
     let target = candidate_cloud?;
-    let single = match p.method {
-        LoopRegistration::Gicp => gicp::align(target, source, submap_result, &p.registration),
-        LoopRegistration::PointToPlane => {
-            point_to_plane::align(target, source, submap_result, &p.registration)
-        }
-    };
-    let single = match single {
+    let single = match registration.align(target, submap_result) {
         Ok(r) => r.target_from_source,
         Err(e) => return Some(format!("single-keyframe cross-check failed: {e}")),
     };

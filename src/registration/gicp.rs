@@ -234,13 +234,32 @@ pub fn align(
     init: &Pose,
     params: &GicpParams,
 ) -> Result<RegistrationResult> {
+    align_prepared_source(target, &prepare_stages(source, params)?, init, params)
+}
+
+/// `points` prepared for every stage of `params`, in order (a source registered to several
+/// targets is prepared once).
+pub fn prepare_stages(points: &[Vector3<f64>], params: &GicpParams) -> Result<Vec<PreparedCloud>> {
+    params
+        .stages
+        .iter()
+        .map(|stage| PreparedCloud::new(points, stage.voxel_size_m, &params.covariance))
+        .collect()
+}
+
+/// [`align`] with the source already prepared by [`prepare_stages`] with the same `params`.
+pub fn align_prepared_source(
+    target: &[Vector3<f64>],
+    source: &[PreparedCloud],
+    init: &Pose,
+    params: &GicpParams,
+) -> Result<RegistrationResult> {
     let mut pose = *init;
     let mut iterations = 0;
     let mut last = None;
-    for (k, stage) in params.stages.iter().enumerate() {
+    for (k, (stage, s)) in params.stages.iter().zip(source).enumerate() {
         let t = PreparedCloud::new(target, stage.voxel_size_m, &params.covariance)?;
-        let s = PreparedCloud::new(source, stage.voxel_size_m, &params.covariance)?;
-        let r = align_prepared(&t, &s, &pose, stage.max_correspondence_distance_m, params);
+        let r = align_prepared(&t, s, &pose, stage.max_correspondence_distance_m, params);
         if r.num_inliers == 0 {
             return Err(Error::Input(format!(
                 "GICP stage {k} (voxel {} m): no source point has a target point within {} m",
