@@ -128,7 +128,8 @@ impl Buckets {
 struct Sums {
     n: usize,
     s1: Vector3<f64>,
-    s2: Matrix3<f64>,
+    /// The distinct second moments: xx, xy, xz, yy, yz, zz.
+    s2: [f64; 6],
 }
 
 impl Sums {
@@ -140,11 +141,23 @@ impl Sums {
                 if d.norm_squared() <= r2 {
                     s.n += 1;
                     s.s1 += d;
-                    s.s2 += d * d.transpose();
+                    let [x, y, z] = [d.x, d.y, d.z];
+                    for (m, v) in
+                        s.s2.iter_mut()
+                            .zip([x * x, x * y, x * z, y * y, y * z, z * z])
+                    {
+                        *m += v;
+                    }
                 }
             }
         }
         s
+    }
+
+    /// The second-moment matrix `sum d d^T`.
+    fn second_moments(&self) -> Matrix3<f64> {
+        let [xx, xy, xz, yy, yz, zz] = self.s2;
+        Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
     }
 }
 
@@ -155,7 +168,7 @@ fn point_stats(sums: &Sums, prm: &MapQualityParams) -> Option<(f64, f64, bool)> 
     }
     let n = sums.n as f64;
     let mean = sums.s1 / n;
-    let cov = sums.s2 / n - mean * mean.transpose();
+    let cov = sums.second_moments() / n - mean * mean.transpose();
     let det = cov.determinant();
     if !(det > 0.0 && det.is_finite()) {
         return None;
