@@ -34,9 +34,10 @@ pub struct DeskewParams {
     /// Resolution of the motion table the points are interpolated from.
     pub table_step_s: f64,
     /// Sweep `j` is deskewed from the motion state after sweep `j - 1 - state_lag_sweeps`,
-    /// carried forward by the IMU, so its deskew and features run while the estimator solves
-    /// the sweeps in between (`pipeline::front_end`; 0: from the previous sweep's state, no
-    /// overlap).
+    /// carried forward by the IMU, so its deskew and features can run while the estimator
+    /// solves the sweeps in between (`pipeline::front_end`). 0 (the default): from the
+    /// previous sweep's state, no overlap; on 2 cores a lag of 1 was not measurably faster
+    /// (docs/benchmarks.md).
     pub state_lag_sweeps: usize,
 }
 
@@ -45,7 +46,7 @@ impl Default for DeskewParams {
         DeskewParams {
             mode: DeskewMode::Imu,
             table_step_s: 0.002,
-            state_lag_sweeps: 1,
+            state_lag_sweeps: 0,
         }
     }
 }

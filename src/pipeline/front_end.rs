@@ -2,9 +2,9 @@
 //! deskew, feature extraction per LiDAR and the merge (paper Fig. 2, up to the merged frame).
 //!
 //! The deskew needs the motion state the estimator corrected, which would serialize the two.
-//! Instead the front end deskews sweep `j` from the state after sweep `j - 1 - lag`
-//! (`[deskew] state_lag_sweeps`, default 1) carried forward with the IMU over the sweeps in
-//! between, so it prepares sweep `j` while the estimator registers sweep `j - 1`. That deskew
+//! With `[deskew] state_lag_sweeps = lag > 0` the front end deskews sweep `j` from the state
+//! after sweep `j - 1 - lag` carried forward with the IMU over the sweeps in between, so it
+//! prepares sweep `j` while the estimator registers sweep `j - 1`. That deskew
 //! only *chooses* the features: the estimator moves the merged frame's points to where the
 //! deskew from the current state puts them (`Pipeline::redeskew`, and the back end does the
 //! same for a keyframe's full sweep), so the registration sees the same deskew as without the
@@ -13,8 +13,10 @@
 //! loop it ran away, ATE 29 cm on the office.) A feature's label depends on its neighbours
 //! along the channel, measured within a millisecond of it, or on the sweep's 3D neighbourhood
 //! (solid-state planes), where the lagged deskew differs from the current one by the velocity
-//! difference times at most one sweep (about a centimetre at 0.1 m/s). `state_lag_sweeps = 0`
-//! waits for the previous sweep's state: no overlap, and outputs identical to a serial run.
+//! difference times at most one sweep (about a centimetre at 0.1 m/s). `state_lag_sweeps = 0`,
+//! the default, waits for the previous sweep's state: no overlap, outputs identical to a serial
+//! run. On this 2-core machine a lag of 1 was not measurably faster (the rayon workers already
+//! keep both cores busy; docs/benchmarks.md), so it stays an option for larger machines.
 //!
 //! Determinism: the state a sweep is deskewed from is fixed by the sweep's index, never by
 //! which thread is ahead, so the outputs do not depend on the interleaving.
