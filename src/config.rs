@@ -114,6 +114,13 @@ impl Config {
                 )));
             }
         }
+        let max_lag = crate::deskew::MAX_STATE_LAG_SWEEPS;
+        if self.deskew.state_lag_sweeps > max_lag {
+            return Err(Error::Config(format!(
+                "deskew.state_lag_sweeps = {} must be at most {max_lag}",
+                self.deskew.state_lag_sweeps
+            )));
+        }
         if self.window.size < 2 {
             return Err(Error::Config(format!(
                 "window.size = {} must be at least 2 keyframes",
@@ -132,6 +139,16 @@ mod tests {
     fn default_roundtrips_through_toml() {
         let text = Config::default().to_toml_string().unwrap();
         assert_eq!(Config::from_toml_str(&text).unwrap(), Config::default());
+    }
+
+    #[test]
+    fn a_deskew_lag_beyond_the_limit_is_rejected_by_name() {
+        let mut c = Config::default();
+        c.deskew.state_lag_sweeps = crate::deskew::MAX_STATE_LAG_SWEEPS;
+        assert!(c.validate().is_ok());
+        c.deskew.state_lag_sweeps += 1;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains("deskew.state_lag_sweeps"), "{err}");
     }
 
     #[test]

@@ -26,6 +26,10 @@ pub enum DeskewMode {
     Off,
 }
 
+/// Largest `[deskew] state_lag_sweeps`: more overlap than a few sweeps buys nothing (the
+/// front end is one stage) and only lengthens the IMU span each deskew integrates.
+pub const MAX_STATE_LAG_SWEEPS: usize = 4;
+
 /// `[deskew]`
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -148,52 +148,7 @@ pub fn sym3_eigenvalues(m: &Matrix3<f64>) -> [f64; 3] {
     [l, l2, rest - l2]
 }
 
-/// Sorted eigen-decomposition of a covariance: eigenvalues by [`sym3_eigenvalues`], the
-/// largest's and the smallest's axes from [`sym3_eigenvector`] (the third completes the
-/// frame); nalgebra's iterative solver only when an eigenvalue is (nearly) repeated. The
-/// local map calls this for every correspondence, several times per sweep point.
 fn sorted_eigen(centroid: Vector3<f64>, cov: Matrix3<f64>) -> Scatter {
-    let (lambda, axes) = covariance_eigen(&cov);
-    Scatter {
-        centroid,
-        lambda,
-        axes,
-    }
-}
-
-/// Eigenvalues (descending, clamped at 0) and unit eigenvectors of a covariance (symmetric
-/// positive semi-definite), as in [`Scatter`]; see [`scatter`] for the method.
-pub fn covariance_eigen(cov: &Matrix3<f64>) -> ([f64; 3], [Vector3<f64>; 3]) {
-    let lambda = sym3_eigenvalues(cov).map(|l| l.max(0.0));
-    let scale = cov.trace();
-    if let (Some(a0), Some(a2)) = (
-        sym3_eigenvector(cov, lambda[0], scale),
-        sym3_eigenvector(cov, lambda[2], scale),
-    ) {
-        return (lambda, [a0, a2.cross(&a0), a2]);
-    }
-    let s = iterative_sorted_eigen(Vector3::zeros(), *cov);
-    (s.lambda, s.axes)
-}
-
-/// Unit eigenvector of the symmetric `m` for its eigenvalue `l`: the longest cross product of
-/// two rows of `m - l I` (orthogonal to both, so in its null space). Its length is about the
-/// product of the gaps from `l` to the other two eigenvalues: `None` when that is below
-/// `1e-6 scale^2` (a repeated eigenvalue; `scale` is the trace), where the direction is not
-/// determined to the precision of `l`.
-fn sym3_eigenvector(m: &Matrix3<f64>, l: f64, scale: f64) -> Option<Vector3<f64>> {
-    let r0 = Vector3::new(m[(0, 0)] - l, m[(0, 1)], m[(0, 2)]);
-    let r1 = Vector3::new(m[(1, 0)], m[(1, 1)] - l, m[(1, 2)]);
-    let r2 = Vector3::new(m[(2, 0)], m[(2, 1)], m[(2, 2)] - l);
-    let best = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)]
-        .into_iter()
-        .max_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()))?;
-    let n2 = best.norm_squared();
-    let min = 1e-6 * scale * scale;
-    (n2.is_finite() && n2 > min * min).then(|| best / n2.sqrt())
-}
-
-fn iterative_sorted_eigen(centroid: Vector3<f64>, cov: Matrix3<f64>) -> Scatter {
     let eig = SymmetricEigen::new(cov);
     let mut order = [0usize, 1, 2];
     order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
@@ -411,41 +366,5 @@ mod tests {
             (e[0] - 14.0).abs() < 1e-9 && e[1].abs() < 1e-6 && e[2].abs() < 1e-6,
             "{e:?}"
         );
-    }
-
-    #[test]
-    fn closed_form_axes_match_nalgebra() {
-        let mut unit = uniform(0x9e37_79b9_7f4a_7c15);
-        for k in 0..2000 {
-            // planes (one thin axis), lines (two thin axes), blobs, at several scales
-            let thin = [[1.0, 1.0, 0.01], [1.0, 0.02, 0.01], [1.0, 0.7, 0.4]][k % 3];
-            let pts: Vec<Vector3<f64>> = (0..12)
-                .map(|_| Vector3::new(unit() * thin[0], unit() * thin[1], unit() * thin[2]))
-                .collect();
-            let rot =
-                nalgebra::Rotation3::from_euler_angles(unit() * 6.0, unit() * 6.0, unit() * 6.0);
-            let pts: Vec<Vector3<f64>> = pts.iter().map(|p| rot * p * 3.0).collect();
-            let got = scatter(pts.iter().copied()).unwrap();
-            let c = pts.iter().sum::<Vector3<f64>>() / pts.len() as f64;
-            let cov = pts
-                .iter()
-                .map(|p| (p - c) * (p - c).transpose())
-                .sum::<Matrix3<f64>>()
-                / pts.len() as f64;
-            let want = iterative_sorted_eigen(c, cov);
-            for i in 0..3 {
-                assert!((got.lambda[i] - want.lambda[i]).abs() < 1e-9 * want.lambda[0]);
-            }
-            // the thin axis of a plane and the long axis of a line, up to sign
-            // (angles: sin from the cross product; both agree to about 1e-13 rad)
-            let angle = |a: &Vector3<f64>, b: &Vector3<f64>| a.cross(b).norm();
-            assert!(angle(&got.axes[0], &want.axes[0]) < 1e-10, "{k}");
-            if k % 3 == 0 {
-                assert!(angle(&got.axes[2], &want.axes[2]) < 1e-10, "{k}");
-            }
-            for a in &got.axes {
-                assert!((a.norm() - 1.0).abs() < 1e-12);
-            }
-        }
     }
 }

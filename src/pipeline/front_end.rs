@@ -81,7 +81,7 @@ pub(crate) fn prepare_sweeps(
     // `model` is the state after sweep `received - 1` (`received` = 0: before the first).
     let mut received = 0usize;
     // IMU samples of the last `lag` sweeps, oldest first.
-    let mut recent_imu: VecDeque<Vec<ImuSample>> = VecDeque::with_capacity(lag + 1);
+    let mut recent_imu: VecDeque<Vec<ImuSample>> = VecDeque::new();
     for (j, mut sweep) in sweeps.into_iter().enumerate() {
         // sweep j is deskewed from the state after sweep j - 1 - lag
         let wanted = j.saturating_sub(lag);

@@ -6,7 +6,7 @@
 //! and makes the cost a "plane-to-plane" distance.
 
 use super::kdtree::KdTree;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of [`estimate`].
@@ -31,15 +31,22 @@ impl Default for CovarianceParams {
     }
 }
 
-/// Eigen decomposition of a covariance (symmetric positive semi-definite 3x3) with the
-/// eigenvalues ascending (clamped at 0) and the eigenvectors as columns in the same order
-/// ([`crate::spatial::covariance_eigen`], closed form).
+/// Eigen decomposition of a symmetric 3x3 matrix with eigenvalues ascending.
 pub fn sorted_eigen(m: &Matrix3<f64>) -> (Vector3<f64>, Matrix3<f64>) {
-    let ([l0, l1, l2], [a0, a1, a2]) = crate::spatial::covariance_eigen(m);
-    (
-        Vector3::new(l2, l1, l0),
-        Matrix3::from_columns(&[a2, a1, a0]),
-    )
+    let e = SymmetricEigen::new(*m);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
+    let vals = Vector3::new(
+        e.eigenvalues[order[0]],
+        e.eigenvalues[order[1]],
+        e.eigenvalues[order[2]],
+    );
+    let vecs = Matrix3::from_columns(&[
+        e.eigenvectors.column(order[0]).into_owned(),
+        e.eigenvectors.column(order[1]).into_owned(),
+        e.eigenvectors.column(order[2]).into_owned(),
+    ]);
+    (vals, vecs)
 }
 
 /// Sample covariance (divided by n) of the points at `idx`.
