@@ -3,10 +3,11 @@
 //! correction is applied to the trajectory and the map at the end), so running them beside the
 //! estimator changes no output: they see the same keyframes in the same order.
 
+use super::front_end::deskew_sweep;
 use super::mapping::GlobalMap;
 use super::report::{StageTimings, Stopwatch};
 use crate::calib::Rig;
-use crate::deskew::{MotionTable, deskew_points};
+use crate::deskew::MotionTable;
 use crate::error::Result;
 use crate::geom::Pose;
 use crate::graph::LoopClosure;
@@ -50,11 +51,7 @@ impl BackEnd {
         for mut job in jobs {
             let mut clock = Stopwatch::start();
             if let Some(c) = &job.correction {
-                for sp in &mut job.sweep.lidars {
-                    if let Some(lidar) = rig.lidar(sp.sensor) {
-                        deskew_points(&mut sp.points, &lidar.body_from_lidar, c);
-                    }
-                }
+                deskew_sweep(&mut job.sweep, rig, c);
             }
             self.map
                 .add_keyframe(&job.sweep, rig, &job.world_from_body)?;

@@ -103,11 +103,7 @@ pub(crate) fn prepare_sweeps(
             recent_imu.iter().skip(skip).flatten().copied().collect()
         };
         let table = model.deskew_table(&sweep, &earlier, &config.deskew)?;
-        for sp in &mut sweep.lidars {
-            if let Some(lidar) = rig.lidar(sp.sensor) {
-                deskew_points(&mut sp.points, &lidar.body_from_lidar, &table);
-            }
-        }
+        deskew_sweep(&mut sweep, rig, &table);
         report.timings.deskew_s += clock.lap();
         let features = extract(rig, config, &sweep);
         report.timings.features_s += clock.lap();
@@ -131,6 +127,16 @@ pub(crate) fn prepare_sweeps(
         }
     }
     Ok(report)
+}
+
+/// Moves every LiDAR's points of `sweep` by the body-frame motion `table` (each in its own
+/// LiDAR frame); also the back end's correction of a keyframe's lagged deskew.
+pub(super) fn deskew_sweep(sweep: &mut Sweep, rig: &Rig, table: &MotionTable) {
+    for sp in &mut sweep.lidars {
+        if let Some(lidar) = rig.lidar(sp.sensor) {
+            deskew_points(&mut sp.points, &lidar.body_from_lidar, table);
+        }
+    }
 }
 
 /// Features of every LiDAR in its own frame (in parallel over LiDARs, collected in order).
