@@ -252,3 +252,19 @@ fn voxel_hash_5k_knn5_in_200k(bencher: divan::Bencher) {
         s
     });
 }
+
+/// Voxel downsampling of a local map's worth of plane points (the local map's rebuild and the
+/// merge run it per keyframe / per sweep), at the default plane leaf.
+#[divan::bench(sample_count = 20)]
+fn voxel_downsample_200k(bencher: divan::Bencher) {
+    let frame = big_map_frame();
+    let pts: Vec<Vector3<f64>> = frame
+        .planes
+        .iter()
+        .chain(&frame.edges)
+        .map(|p| p.xyz)
+        .collect();
+    let leaf_m = LocalMapParams::default().plane_leaf_m;
+    bencher
+        .bench(|| mmslam::spatial::voxel_downsample(divan::black_box(&pts), leaf_m, |p| *p).len());
+}

@@ -198,6 +198,11 @@ pub fn voxel_key(p: &Vector3<f64>, leaf_m: f64) -> [i64; 3] {
 /// centroid (so its time, intensity and sensor id stay meaningful). Output is ordered by voxel
 /// key, hence independent of input permutations within a voxel's tie-breaking (ties go to the
 /// earlier input index). `leaf_m <= 0` returns the input unchanged.
+///
+/// The points are grouped by sorting one `u64` per point, the voxel key packed above the input
+/// index, so each voxel's members come out together and in input order: the centroid sums add
+/// in the same order as a pass over the input would. Keys that do not pack (a cloud spanning
+/// more than 2^32 voxels) go through a hash map instead, with the same result.
 pub fn voxel_downsample<T: Clone>(
     items: &[T],
     leaf_m: f64,
@@ -206,17 +211,97 @@ pub fn voxel_downsample<T: Clone>(
     if leaf_m.is_nan() || leaf_m <= 0.0 {
         return items.to_vec();
     }
-    // Two passes in input order over one hash map of fixed-size cells (no list per voxel): the
-    // sums, then the member closest to the mean (ties to the earlier index).
+    let keys: Vec<[i64; 3]> = items.iter().map(|it| voxel_key(&pos(it), leaf_m)).collect();
+    let kept = match sorted_by_voxel(&keys) {
+        Some(sorted) => closest_to_centroid_sorted(items, &sorted, &pos),
+        None => closest_to_centroid_hashed(items, &keys, &pos),
+    };
+    kept.into_iter()
+        .filter_map(|i| items.get(i).cloned())
+        .collect()
+}
+
+/// `(voxel key - min key) << 32 | index` per point, sorted: the key's three fields packed in
+/// `[i64; 3]` order, so the sort orders by key, then by index. `None` when the keys need more
+/// than 32 bits or there are more than 2^32 points.
+fn sorted_by_voxel(keys: &[[i64; 3]]) -> Option<Vec<u64>> {
+    if u32::try_from(keys.len()).is_err() {
+        return None;
+    }
+    let (mut lo, mut hi) = ([i64::MAX; 3], [i64::MIN; 3]);
+    for k in keys {
+        for a in 0..3 {
+            lo[a] = lo[a].min(k[a]);
+            hi[a] = hi[a].max(k[a]);
+        }
+    }
+    // bits per axis for the span of keys (0 for an axis with one value)
+    let mut bits = [0u32; 3];
+    for a in 0..3 {
+        let span = u64::try_from(hi[a].checked_sub(lo[a])?).ok()?;
+        bits[a] = u64::BITS - span.leading_zeros();
+    }
+    if bits.iter().sum::<u32>() > 32 {
+        return None;
+    }
+    let mut packed: Vec<u64> = keys
+        .iter()
+        .enumerate()
+        .map(|(i, k)| {
+            // fits: each offset is below 2^bits[a], checked above
+            let off = |a: usize| (k[a] - lo[a]) as u64;
+            let key = (((off(0) << bits[1]) | off(1)) << bits[2]) | off(2);
+            (key << 32) | i as u64
+        })
+        .collect();
+    packed.sort_unstable();
+    Some(packed)
+}
+
+/// Per voxel (a run of equal keys in `sorted`, members in input order) the index of the member
+/// closest to the voxel's mean, ties to the earlier; in key order.
+fn closest_to_centroid_sorted<T>(
+    items: &[T],
+    sorted: &[u64],
+    pos: &impl Fn(&T) -> Vector3<f64>,
+) -> Vec<usize> {
+    let at = |v: &u64| items.get((*v & u64::from(u32::MAX)) as usize).map(pos);
+    let mut kept = Vec::new();
+    for cell in sorted.chunk_by(|a, b| a >> 32 == b >> 32) {
+        let mut sum = Vector3::zeros();
+        for p in cell.iter().filter_map(at) {
+            sum += p;
+        }
+        let mean = sum / cell.len().max(1) as f64;
+        let mut best = (f64::INFINITY, None);
+        for v in cell {
+            if let Some(p) = at(v) {
+                let d = (p - mean).norm_squared();
+                if d < best.0 {
+                    best = (d, Some((*v & u64::from(u32::MAX)) as usize));
+                }
+            }
+        }
+        kept.extend(best.1);
+    }
+    kept
+}
+
+/// The same as [`closest_to_centroid_sorted`] through a hash map of voxel cells (two passes in
+/// input order: the sums, then the member closest to the mean), for keys that do not pack.
+fn closest_to_centroid_hashed<T>(
+    items: &[T],
+    keys: &[[i64; 3]],
+    pos: &impl Fn(&T) -> Vector3<f64>,
+) -> Vec<usize> {
     struct Cell {
         sum: Vector3<f64>,
         n: usize,
         best: (f64, usize),
     }
-    let keys: Vec<[i64; 3]> = items.iter().map(|it| voxel_key(&pos(it), leaf_m)).collect();
     let mut cells: FxHashMap<[i64; 3], Cell> =
         FxHashMap::with_capacity_and_hasher(items.len() / 4, rustc_hash::FxBuildHasher);
-    for (it, key) in items.iter().zip(&keys) {
+    for (it, key) in items.iter().zip(keys) {
         let c = cells.entry(*key).or_insert(Cell {
             sum: Vector3::zeros(),
             n: 0,
@@ -225,7 +310,7 @@ pub fn voxel_downsample<T: Clone>(
         c.sum += pos(it);
         c.n += 1;
     }
-    for (i, (it, key)) in items.iter().zip(&keys).enumerate() {
+    for (i, (it, key)) in items.iter().zip(keys).enumerate() {
         if let Some(c) = cells.get_mut(key) {
             let d = (pos(it) - c.sum / c.n.max(1) as f64).norm_squared();
             if d < c.best.0 {
@@ -235,9 +320,7 @@ pub fn voxel_downsample<T: Clone>(
     }
     let mut kept: Vec<([i64; 3], usize)> = cells.into_iter().map(|(k, c)| (k, c.best.1)).collect();
     kept.sort_unstable_by_key(|(key, _)| *key);
-    kept.into_iter()
-        .filter_map(|(_, i)| items.get(i).cloned())
-        .collect()
+    kept.into_iter().map(|(_, i)| i).collect()
 }
 
 #[cfg(test)]
@@ -315,6 +398,51 @@ mod tests {
         assert_eq!(down.len(), 8);
         let again = voxel_downsample(&pts.iter().rev().cloned().collect::<Vec<_>>(), 0.5, |p| *p);
         assert_eq!(down.len(), again.len());
+    }
+
+    /// The sorted grouping picks exactly the points the hash-map grouping picks, in the same
+    /// order, for clouds that pack (dense, negative coordinates, one voxel, one axis flat) and
+    /// for one that does not (a far outlier makes the keys span more than 32 bits).
+    #[test]
+    fn sorted_and_hashed_voxel_grouping_agree() {
+        let mut u = uniform(0x5eed);
+        let mut cloud: Vec<Vector3<f64>> = (0..20_000)
+            .map(|_| Vector3::new(40.0 * u(), 30.0 * u(), 3.0 * u()))
+            .collect();
+        // exact duplicates and ties
+        cloud.extend_from_within(0..500);
+        let flat: Vec<Vector3<f64>> = (0..300)
+            .map(|i| Vector3::new(0.01 * i as f64, -2.0, 0.0))
+            .collect();
+        let one = vec![Vector3::new(0.1, 0.1, 0.1); 7];
+        let mut far = cloud.clone();
+        far.push(Vector3::new(1e9, -1e9, 5e8));
+        for (name, pts, leaf, packs) in [
+            ("dense", &cloud, 0.4, true),
+            ("fine", &cloud, 0.05, true),
+            ("flat", &flat, 0.2, true),
+            ("one voxel", &one, 0.5, true),
+            ("far outlier", &far, 0.4, false),
+        ] {
+            let keys: Vec<[i64; 3]> = pts.iter().map(|p| voxel_key(p, leaf)).collect();
+            let sorted = sorted_by_voxel(&keys);
+            assert_eq!(sorted.is_some(), packs, "{name}");
+            let hashed = closest_to_centroid_hashed(pts, &keys, &|p: &Vector3<f64>| *p);
+            if let Some(sorted) = sorted {
+                let by_sort = closest_to_centroid_sorted(pts, &sorted, &|p: &Vector3<f64>| *p);
+                assert_eq!(by_sort, hashed, "{name}");
+            }
+            let down = voxel_downsample(pts, leaf, |p| *p);
+            assert_eq!(down.len(), hashed.len(), "{name}");
+            let mut cells: Vec<[i64; 3]> = keys.clone();
+            cells.sort_unstable();
+            cells.dedup();
+            assert_eq!(
+                down.len(),
+                cells.len(),
+                "{name}: one point per occupied voxel"
+            );
+        }
     }
 
     /// nalgebra's eigenvalues of `m`, descending (the reference).
