@@ -224,7 +224,7 @@ pub fn voxel_downsample<T: Clone>(
 /// `(voxel key - min key) << 32 | index` per point, sorted: the key's three fields packed in
 /// `[i64; 3]` order, so the sort orders by key, then by index. `None` when the keys need more
 /// than 32 bits or there are more than 2^32 points.
-fn sorted_by_voxel(keys: &[[i64; 3]]) -> Option<Vec<u64>> {
+pub(crate) fn sorted_by_voxel(keys: &[[i64; 3]]) -> Option<Vec<u64>> {
     if u32::try_from(keys.len()).is_err() {
         return None;
     }
@@ -258,6 +258,16 @@ fn sorted_by_voxel(keys: &[[i64; 3]]) -> Option<Vec<u64>> {
     Some(packed)
 }
 
+/// The voxels of [`sorted_by_voxel`]'s output, in key order: runs of equal keys.
+pub(crate) fn voxel_cells(sorted: &[u64]) -> impl Iterator<Item = &[u64]> {
+    sorted.chunk_by(|a, b| a >> 32 == b >> 32)
+}
+
+/// The input index of one entry of [`sorted_by_voxel`]'s output.
+pub(crate) fn member_index(entry: u64) -> usize {
+    (entry & u64::from(u32::MAX)) as usize
+}
+
 /// Per voxel (a run of equal keys in `sorted`, members in input order) the index of the member
 /// closest to the voxel's mean, ties to the earlier; in key order.
 fn closest_to_centroid_sorted<T>(
@@ -265,9 +275,9 @@ fn closest_to_centroid_sorted<T>(
     sorted: &[u64],
     pos: &impl Fn(&T) -> Vector3<f64>,
 ) -> Vec<usize> {
-    let at = |v: &u64| items.get((*v & u64::from(u32::MAX)) as usize).map(pos);
+    let at = |v: &u64| items.get(member_index(*v)).map(pos);
     let mut kept = Vec::new();
-    for cell in sorted.chunk_by(|a, b| a >> 32 == b >> 32) {
+    for cell in voxel_cells(sorted) {
         let mut sum = Vector3::zeros();
         for p in cell.iter().filter_map(at) {
             sum += p;
@@ -278,7 +288,7 @@ fn closest_to_centroid_sorted<T>(
             if let Some(p) = at(v) {
                 let d = (p - mean).norm_squared();
                 if d < best.0 {
-                    best = (d, Some((*v & u64::from(u32::MAX)) as usize));
+                    best = (d, Some(member_index(*v)));
                 }
             }
         }
@@ -321,6 +331,17 @@ fn closest_to_centroid_hashed<T>(
     let mut kept: Vec<([i64; 3], usize)> = cells.into_iter().map(|(k, c)| (k, c.best.1)).collect();
     kept.sort_unstable_by_key(|(key, _)| *key);
     kept.into_iter().map(|(_, i)| i).collect()
+}
+
+/// Uniform numbers in [-0.5, 0.5) from an xorshift generator (reproducible test fixtures).
+#[cfg(test)]
+pub(crate) fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+    move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
 }
 
 #[cfg(test)]
@@ -454,16 +475,6 @@ mod tests {
             .collect();
         want.sort_by(|a, b| b.total_cmp(a));
         want
-    }
-
-    /// Uniform numbers in [-0.5, 0.5) from an xorshift generator (reproducible fixtures).
-    fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
-        move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        }
     }
 
     #[test]

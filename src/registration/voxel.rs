@@ -45,15 +45,38 @@ pub fn downsample(points: &[Vector3<f64>], voxel_size_m: f64) -> Vec<Vector3<f64
             .collect();
     }
     let inv = 1.0 / voxel_size_m;
-    let mut map: FxHashMap<[i32; 3], Cell> = FxHashMap::default();
-    for p in points {
-        if let Some(k) = voxel_key(p, inv) {
-            let e = map.entry(k).or_insert((Vector3::zeros(), 0));
-            e.0 += p;
-            e.1 += 1;
-        }
+    let keyed: Vec<([i64; 3], Vector3<f64>)> = points
+        .iter()
+        .filter_map(|p| voxel_key(p, inv).map(|k| (k.map(i64::from), *p)))
+        .collect();
+    let keys: Vec<[i64; 3]> = keyed.iter().map(|(k, _)| *k).collect();
+    match crate::spatial::sorted_by_voxel(&keys) {
+        // members of a voxel come out in input order: the same sums as the hash map's
+        Some(sorted) => crate::spatial::voxel_cells(&sorted)
+            .map(|cell| {
+                let mut sum = Vector3::zeros();
+                for v in cell {
+                    if let Some((_, p)) = keyed.get(crate::spatial::member_index(*v)) {
+                        sum += p;
+                    }
+                }
+                sum / cell.len().max(1) as f64
+            })
+            .collect(),
+        None => centroids_hashed(&keyed),
     }
-    let mut cells: Vec<([i32; 3], Cell)> = map.into_iter().collect();
+}
+
+/// The centroids through a hash map of voxel cells, for keys [`crate::spatial::sorted_by_voxel`]
+/// cannot pack.
+fn centroids_hashed(keyed: &[([i64; 3], Vector3<f64>)]) -> Vec<Vector3<f64>> {
+    let mut map: FxHashMap<[i64; 3], Cell> = FxHashMap::default();
+    for (k, p) in keyed {
+        let e = map.entry(*k).or_insert((Vector3::zeros(), 0));
+        e.0 += p;
+        e.1 += 1;
+    }
+    let mut cells: Vec<([i64; 3], Cell)> = map.into_iter().collect();
     cells.sort_unstable_by_key(|(k, _)| *k);
     cells
         .into_iter()
@@ -86,5 +109,23 @@ mod tests {
         for (a, b) in d.iter().zip(&d2) {
             assert!((a - b).norm() < 1e-15);
         }
+    }
+
+    /// The sorted grouping gives bit-identical centroids, in the same order, as the hash map.
+    #[test]
+    fn sorted_centroids_equal_hashed_ones() {
+        let mut u = crate::spatial::uniform(0x9e37_79b9_7f4a_7c15);
+        let pts: Vec<Vector3<f64>> = (0..30_000)
+            .map(|_| Vector3::new(30.0 * u(), 20.0 * u(), 4.0 * u()))
+            .collect();
+        let inv = 1.0 / 0.25;
+        let keyed: Vec<([i64; 3], Vector3<f64>)> = pts
+            .iter()
+            .filter_map(|p| voxel_key(p, inv).map(|k| (k.map(i64::from), *p)))
+            .collect();
+        let want = centroids_hashed(&keyed);
+        let got = downsample(&pts, 0.25);
+        assert!(want.len() > 10_000);
+        assert_eq!(got, want);
     }
 }
