@@ -375,6 +375,20 @@ def derive(row: dict, sc: Scenario) -> None:
     row["realtime_factor_cpu"] = sc.duration_s / row["cpu_s"] if row.get("cpu_s") else None
 
 
+def median_row(rows: list[dict]) -> dict:
+    """The run with the median wall time (the lower middle one for an even count), with every
+    run's wall and CPU seconds; a failed run wins only if all failed."""
+    ok = sorted((r for r in rows if r.get("ms_per_sweep_wall") and not r.get("error")),
+                key=lambda r: r["wall_s"])
+    if not ok:
+        return rows[-1]
+    row = dict(ok[(len(ok) - 1) // 2])
+    if len(rows) > 1:
+        row["repeats"] = [{"round": r.get("round"), "wall_s": r.get("wall_s"), "cpu_s": r.get("cpu_s"),
+                           "error": r.get("error")} for r in rows]
+    return row
+
+
 def fmt(v, p=1):
     return f"{v:.{p}f}" if isinstance(v, (int, float)) and v == v else "–"
 
@@ -417,6 +431,10 @@ def markdown(res: dict) -> str:
         note = r.get("error") or ev.get("error") or (f"verdict {r['verdict']}" if r.get("verdict") else "")
         if r.get("version"):
             note = f"{r['version']}; {note}" if note else r["version"]
+        if r.get("repeats"):
+            walls = "/".join(fmt(x.get("wall_s")) for x in r["repeats"])
+            rep = f"median of {len(r['repeats'])} (wall {walls} s)"
+            note = f"{note}; {rep}" if note else rep
         L.append(f"| {r['label']} | {fmt(r.get('wall_s'))} | {fmt(r.get('cpu_s'))} | "
                  f"{fmt(r.get('ms_per_sweep_wall'), 2)} | {fmt(r.get('ms_per_sweep_cpu'), 2)} | "
                  f"{fmt(r.get('sweeps_per_s'))} | {fmt(r.get('realtime_factor'))} / "
@@ -506,6 +524,8 @@ def main() -> int:
                          "GenZ-LIO always uses its default/velodyne.yaml")
     ap.add_argument("--no-loops", action="store_true", help="mmslam --no-loops")
     ap.add_argument("--nice", type=int, default=10, help="niceness of every measured process")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="rounds of all tools, round robin; each row is the tool's median-wall run")
     ap.add_argument("--venv-peers", type=Path, default=REPO / ".venv-peers")
     ap.add_argument("--venv-genz", type=Path, default=REPO / ".venv-genz")
     ap.add_argument("--command", default=None, help=argparse.SUPPRESS)
@@ -516,6 +536,8 @@ def main() -> int:
     for m in modes:
         if m not in MODES:
             raise SystemExit(f"bench: unknown mode {m!r} (fused, velodyne, livox)")
+    if a.repeat < 1:
+        raise SystemExit("bench: --repeat must be at least 1")
     for p in peers:
         if p not in PEERS:
             raise SystemExit(f"bench: unknown peer {p!r} (kiss, rko, genz)")
@@ -528,20 +550,27 @@ def main() -> int:
            "scenario": {"name": sc.name, "dir": str(sc.dir), "bag": str(sc.bag), "bag_mb": sc.bag_mb,
                         "duration_s": sc.duration_s, "n_velodyne": sc.n_velodyne},
            "settings": {"nice": a.nice, "mmslam_threads": a.threads, "peer_threads": a.peer_threads,
-                        "no_loops": a.no_loops, "kiss_config": a.kiss_config,
+                        "no_loops": a.no_loops, "kiss_config": a.kiss_config, "repeat": a.repeat,
                         "rko_config": a.rko_config}, "runs": []}
     jobs = [(m, lambda m=m: run_mmslam(binary, sc, m, out, a)) for m in modes]
     jobs += [(p, lambda p=p: PEERS[p](binary, sc, out, a)) for p in peers]
-    for key, job in jobs:
-        try:
-            r = job()
-        except Exception as e:  # a broken tool gives a row, not a crash
-            r = {"tool": key if key in PEERS else "mmslam", "label": PEER_LABEL.get(key, MODE_LABEL.get(key, key)),
-                 "error": f"{type(e).__name__}: {e}"}
-        derive(r, sc)
-        res["runs"].append(r)
-        res["load_end"] = loadavg()
-        (out / "bench.json").write_text(json.dumps(res, indent=1))  # partial results survive an abort
+    # Round robin: every tool once per round, so a drift of the machine's speed within the
+    # script run (tens of percent on a VM) hits all tools alike; each row is its median run.
+    rounds: dict[str, list[dict]] = {key: [] for key, _ in jobs}
+    for rnd in range(a.repeat):
+        for key, job in jobs:
+            try:
+                r = job()
+            except Exception as e:  # a broken tool gives a row, not a crash
+                r = {"tool": key if key in PEERS else "mmslam",
+                     "label": PEER_LABEL.get(key, MODE_LABEL.get(key, key)),
+                     "error": f"{type(e).__name__}: {e}"}
+            derive(r, sc)
+            r["round"] = rnd + 1
+            rounds[key].append(r)
+            res["runs"] = [median_row(rs) for rs in rounds.values() if rs]
+            res["load_end"] = loadavg()
+            (out / "bench.json").write_text(json.dumps(res, indent=1))  # partial results survive an abort
     fused = next((r for r in res["runs"] if r.get("mode") == "fused" and r.get("ms_per_sweep_wall")), None)
     res["ratios"] = {}
     if fused:

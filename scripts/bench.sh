@@ -3,10 +3,11 @@
 # on the same simulator bag, each under /usr/bin/time -v, scored with `mmslam eval --gt gt.tum`.
 #   scripts/bench.sh SCENARIO_DIR [--modes fused,velodyne,livox] [--peers kiss,rko,genz] [--out DIR]
 #                    [--threads N] [--peer-threads 2] [--kiss-config default|indoor] [--rko-config default|indoor] [--no-loops]
-#                    [--nice 10]
+#                    [--nice 10] [--repeat N]
 # SCENARIO_DIR is a simulator output folder (data/sim/<s>/: <s>.bag, rig.toml, gt.tum,
 # gt_velodyne_sweeps.tum). Writes OUT (default results/bench/<s>)/{bench.json,bench.md,bench_<s>.png}
-# and prints the table and the ratios "peer time / mmslam fused time".
+# and prints the table and the ratios "peer time / mmslam fused time". With --repeat N every tool
+# runs N times, round robin, and each row is its median-wall run (the VM's speed drifts).
 # Needs .venv-peers (kiss-icp, rko-lio, matplotlib, scipy, PyYAML) and .venv-genz (genz-lio);
 # install commands in docs/benchmarks.md. A missing or failing peer gives a row saying so.
 # MMSLAM_BIN=path skips the build and uses that binary.
