@@ -27,7 +27,7 @@ use super::local_map::LocalMap;
 use crate::geom::Pose;
 use crate::geom::lie::{exp_so3, hat};
 use crate::merge::MergedFrame;
-use crate::spatial::Neighbour;
+use crate::spatial::{Neighbour, voxel_downsample};
 use nalgebra::{Matrix3, Matrix6, SymmetricEigen, Translation3, Vector3, Vector6};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -79,7 +79,21 @@ pub struct ScanToMapParams {
     pub reuse_distance_m: f64,
     /// Points per parallel chunk (fixed, so results do not depend on the thread count).
     pub chunk_size: usize,
+    /// Plane budget of the registration: a frame with more planes registers a spatially even
+    /// subset, the planes downsampled at a voxel leaf that starts at `plane_budget_leaf_m` and
+    /// grows until the budget holds (at most [`MAX_PLANE_LEAF_FACTOR`] times); 0: all planes.
+    /// The map still receives every plane. Large open scenes (a hall seen to 40 m) give over
+    /// 4 000 merged planes per sweep, whose correspondence searches dominate the solve while
+    /// adding little constraint (docs/benchmarks.md, sixth session).
+    pub max_planes: usize,
+    /// First voxel leaf of the plane budget (m).
+    pub plane_budget_leaf_m: f64,
 }
+
+/// The plane budget's leaf grows to at most this multiple of `plane_budget_leaf_m`.
+pub const MAX_PLANE_LEAF_FACTOR: f64 = 4.0;
+/// Least growth of the plane budget's leaf per step.
+pub const PLANE_LEAF_GROWTH: f64 = 1.25;
 
 impl Default for ScanToMapParams {
     fn default() -> Self {
@@ -100,6 +114,8 @@ impl Default for ScanToMapParams {
             edge_weight: 1.0,
             reuse_distance_m: 0.02,
             chunk_size: 512,
+            max_planes: 3000,
+            plane_budget_leaf_m: 0.5,
         }
     }
 }
@@ -192,6 +208,8 @@ pub fn scan_to_map(
     prediction: &Pose,
     params: &ScanToMapParams,
 ) -> ScanToMapResult {
+    let thinned = within_plane_budget(frame, params);
+    let frame = thinned.as_ref().unwrap_or(frame);
     let scale = if params.rotation_scale_m > 0.0 {
         params.rotation_scale_m
     } else {
@@ -228,6 +246,32 @@ pub fn scan_to_map(
         last,
     };
     finish(frame, map, solve, scale, params, &mut caches)
+}
+
+/// `frame` with its planes within `max_planes` (see [`ScanToMapParams::max_planes`]); `None`
+/// when they already are. Each step downsamples the previous step's planes at a leaf grown by
+/// the square root of the excess (a surface's count falls with the leaf squared), at least by
+/// [`PLANE_LEAF_GROWTH`].
+fn within_plane_budget(frame: &MergedFrame, params: &ScanToMapParams) -> Option<MergedFrame> {
+    let budget = params.max_planes;
+    if budget == 0 || frame.planes.len() <= budget || params.plane_budget_leaf_m <= 0.0 {
+        return None;
+    }
+    let max_leaf_m = MAX_PLANE_LEAF_FACTOR * params.plane_budget_leaf_m;
+    let mut leaf_m = params.plane_budget_leaf_m;
+    let mut planes = voxel_downsample(&frame.planes, leaf_m, |p| p.xyz);
+    while planes.len() > budget && leaf_m < max_leaf_m {
+        let excess = planes.len() as f64 / budget as f64;
+        leaf_m = (leaf_m * excess.sqrt().max(PLANE_LEAF_GROWTH)).min(max_leaf_m);
+        planes = voxel_downsample(&planes, leaf_m, |p| p.xyz);
+    }
+    Some(MergedFrame {
+        t_ref: frame.t_ref,
+        edges: frame.edges.clone(),
+        planes,
+        per_sensor: frame.per_sensor.clone(),
+        bad_frames: frame.bad_frames.clone(),
+    })
 }
 
 /// State at the end of the iterations; `last` is the converged iteration's linearization and

@@ -189,7 +189,13 @@ fn room_scan_is_registered_within_a_millimetre() {
     let truth = pose([0.8, -0.5, 1.2], [2.0, -1.0, 30.0]);
     let frame = scan(&faces, &segs, &truth, (600, 4000), 40.0, 0.005);
     let prediction = truth * pose([0.25, -0.2, 0.1], [1.0, 0.0, 3.0]);
-    let res = scan_to_map(&frame, &map, &prediction, &ScanToMapParams::default());
+    // every plane registered (the budget's thinning has its own test below): the match counts
+    // check the correspondence search
+    let params = ScanToMapParams {
+        max_planes: 0,
+        ..Default::default()
+    };
+    let res = scan_to_map(&frame, &map, &prediction, &params);
     let (dt, dr) = errors(&truth, &res.world_from_body);
     assert!(dt < 1e-3, "translation error {dt} m");
     assert!(dr < 0.01, "rotation error {dr} deg");
@@ -288,4 +294,61 @@ fn an_empty_map_keeps_the_prediction() {
         (0, false, 0)
     );
     assert!(res.degenerate);
+}
+
+/// A 20 m x 20 m floor sampled every 0.1 m (40,000 planes): a budget of 1,000 registers at most
+/// 1,000 of them (0.5 m leaf: 1,600 -> 0.63 m -> 0.79 m, each step on the previous step's
+/// planes); no budget, or one above the count, registers the frame as it is; an unreachable
+/// budget stops at four times the first leaf (2 m: at most 10 x 10 voxels).
+#[test]
+fn plane_budget_thins_the_registered_planes_evenly() {
+    let fp = |x: f64, y: f64| FeaturePoint {
+        xyz: Vector3::new(x, y, -1.0),
+        t: Stamp(0),
+        intensity: 1.0,
+        sensor: SensorId(0),
+        channel: 0,
+        label: FeatureLabel::Plane,
+    };
+    let frame = MergedFrame {
+        t_ref: Stamp(0),
+        edges: Vec::new(),
+        planes: (0..40_000)
+            .map(|i| fp((i % 200) as f64 * 0.1 + 0.05, (i / 200) as f64 * 0.1 + 0.05))
+            .collect(),
+        per_sensor: Vec::new(),
+        bad_frames: Vec::new(),
+    };
+    let with = |max_planes| ScanToMapParams {
+        max_planes,
+        ..Default::default()
+    };
+    assert!(within_plane_budget(&frame, &with(0)).is_none());
+    assert!(within_plane_budget(&frame, &with(40_000)).is_none());
+    let thinned = within_plane_budget(&frame, &with(1_000)).map(|f| f.planes.len());
+    assert_eq!(thinned, Some(576));
+    let few = within_plane_budget(&frame, &with(1)).map_or(0, |f| f.planes.len());
+    assert!((1..=100).contains(&few), "{few}");
+}
+
+/// The room of `room_scan_is_registered_within_a_millimetre` (4,000 dense planes) with the
+/// default budget: the thinned planes (0.5 m leaf) register as precisely.
+#[test]
+fn room_scan_within_the_plane_budget_is_registered_within_a_millimetre() {
+    let (faces, segs) = room();
+    let map = map_of(&faces, &segs);
+    let truth = pose([0.8, -0.5, 1.2], [2.0, -1.0, 30.0]);
+    let frame = scan(&faces, &segs, &truth, (600, 4000), 40.0, 0.005);
+    let params = ScanToMapParams::default();
+    assert!(frame.planes.len() > params.max_planes);
+    let prediction = truth * pose([0.25, -0.2, 0.1], [1.0, 0.0, 3.0]);
+    let res = scan_to_map(&frame, &map, &prediction, &params);
+    let (dt, dr) = errors(&truth, &res.world_from_body);
+    assert!(dt < 1e-3 && dr < 0.01, "error {dt} m, {dr} deg");
+    assert!(res.converged && !res.degenerate, "{res:?}");
+    assert!(
+        (500..3_000).contains(&res.num_plane_matches),
+        "{}",
+        res.num_plane_matches
+    );
 }
