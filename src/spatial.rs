@@ -7,8 +7,12 @@
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 use std::num::NonZeroUsize;
+
+/// Voxel downsampling of at least this many points runs on all threads (the same result).
+const PARALLEL_MIN_POINTS: usize = 50_000;
 
 /// One neighbour: its index in the slice the index was built from and the squared distance.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -203,15 +207,22 @@ pub fn voxel_key(p: &Vector3<f64>, leaf_m: f64) -> [i64; 3] {
 /// index, so each voxel's members come out together and in input order: the centroid sums add
 /// in the same order as a pass over the input would. Keys that do not pack (a cloud spanning
 /// more than 2^32 voxels) go through a hash map instead, with the same result.
-pub fn voxel_downsample<T: Clone>(
+pub fn voxel_downsample<T: Clone + Sync>(
     items: &[T],
     leaf_m: f64,
-    pos: impl Fn(&T) -> Vector3<f64>,
+    pos: impl Fn(&T) -> Vector3<f64> + Sync,
 ) -> Vec<T> {
     if leaf_m.is_nan() || leaf_m <= 0.0 {
         return items.to_vec();
     }
-    let keys: Vec<[i64; 3]> = items.iter().map(|it| voxel_key(&pos(it), leaf_m)).collect();
+    let keys: Vec<[i64; 3]> = if items.len() >= PARALLEL_MIN_POINTS {
+        items
+            .par_iter()
+            .map(|it| voxel_key(&pos(it), leaf_m))
+            .collect()
+    } else {
+        items.iter().map(|it| voxel_key(&pos(it), leaf_m)).collect()
+    };
     let kept = match sorted_by_voxel(&keys) {
         Some(sorted) => closest_to_centroid_sorted(items, &sorted, &pos),
         None => closest_to_centroid_hashed(items, &keys, &pos),
@@ -254,7 +265,12 @@ pub(crate) fn sorted_by_voxel(keys: &[[i64; 3]]) -> Option<Vec<u64>> {
             (key << 32) | i as u64
         })
         .collect();
-    packed.sort_unstable();
+    // the entries are distinct, so any sort gives the one order
+    if packed.len() >= PARALLEL_MIN_POINTS {
+        packed.par_sort_unstable();
+    } else {
+        packed.sort_unstable();
+    }
     Some(packed)
 }
 
@@ -270,14 +286,13 @@ pub(crate) fn member_index(entry: u64) -> usize {
 
 /// Per voxel (a run of equal keys in `sorted`, members in input order) the index of the member
 /// closest to the voxel's mean, ties to the earlier; in key order.
-fn closest_to_centroid_sorted<T>(
+fn closest_to_centroid_sorted<T: Sync>(
     items: &[T],
     sorted: &[u64],
-    pos: &impl Fn(&T) -> Vector3<f64>,
+    pos: &(impl Fn(&T) -> Vector3<f64> + Sync),
 ) -> Vec<usize> {
-    let at = |v: &u64| items.get(member_index(*v)).map(pos);
-    let mut kept = Vec::new();
-    for cell in voxel_cells(sorted) {
+    let closest = |cell: &[u64]| -> Option<usize> {
+        let at = |v: &u64| items.get(member_index(*v)).map(pos);
         let mut sum = Vector3::zeros();
         for p in cell.iter().filter_map(at) {
             sum += p;
@@ -292,9 +307,17 @@ fn closest_to_centroid_sorted<T>(
                 }
             }
         }
-        kept.extend(best.1);
+        best.1
+    };
+    if sorted.len() >= PARALLEL_MIN_POINTS {
+        // each voxel on its own, collected in key order
+        sorted
+            .par_chunk_by(|a, b| a >> 32 == b >> 32)
+            .filter_map(closest)
+            .collect()
+    } else {
+        voxel_cells(sorted).filter_map(closest).collect()
     }
-    kept
 }
 
 /// The same as [`closest_to_centroid_sorted`] through a hash map of voxel cells (two passes in
@@ -427,7 +450,8 @@ mod tests {
     #[test]
     fn sorted_and_hashed_voxel_grouping_agree() {
         let mut u = uniform(0x5eed);
-        let mut cloud: Vec<Vector3<f64>> = (0..20_000)
+        // above PARALLEL_MIN_POINTS: the parallel keys, sort and selection
+        let mut cloud: Vec<Vector3<f64>> = (0..60_000)
             .map(|_| Vector3::new(40.0 * u(), 30.0 * u(), 3.0 * u()))
             .collect();
         // exact duplicates and ties
