@@ -204,9 +204,9 @@ pub fn voxel_key(p: &Vector3<f64>, leaf_m: f64) -> [i64; 3] {
 /// earlier input index). `leaf_m <= 0` returns the input unchanged.
 ///
 /// The points are grouped by sorting one `u64` per point, the voxel key packed above the input
-/// index, so each voxel's members come out together and in input order: the centroid sums add
+/// index ([`VoxelOrder`]), so each voxel's members come out together and in input order: the centroid sums add
 /// in the same order as a pass over the input would. Keys that do not pack (a cloud spanning
-/// more than 2^32 voxels) go through a hash map instead, with the same result.
+/// more than 2^64 / n voxels) go through a hash map instead, with the same result.
 pub fn voxel_downsample<T: Clone + Sync>(
     items: &[T],
     leaf_m: f64,
@@ -223,8 +223,8 @@ pub fn voxel_downsample<T: Clone + Sync>(
     } else {
         items.iter().map(|it| voxel_key(&pos(it), leaf_m)).collect()
     };
-    let kept = match sorted_by_voxel(&keys) {
-        Some(sorted) => closest_to_centroid_sorted(items, &sorted, &pos),
+    let kept = match VoxelOrder::new(&keys) {
+        Some(order) => closest_to_centroid_sorted(items, &order, &pos),
         None => closest_to_centroid_hashed(items, &keys, &pos),
     };
     kept.into_iter()
@@ -232,67 +232,99 @@ pub fn voxel_downsample<T: Clone + Sync>(
         .collect()
 }
 
-/// `(voxel key - min key) << 32 | index` per point, sorted: the key's three fields packed in
-/// `[i64; 3]` order, so the sort orders by key, then by index. `None` when the keys need more
-/// than 32 bits or there are more than 2^32 points.
-pub(crate) fn sorted_by_voxel(keys: &[[i64; 3]]) -> Option<Vec<u64>> {
-    if u32::try_from(keys.len()).is_err() {
-        return None;
-    }
-    let (mut lo, mut hi) = ([i64::MAX; 3], [i64::MIN; 3]);
-    for k in keys {
-        for a in 0..3 {
-            lo[a] = lo[a].min(k[a]);
-            hi[a] = hi[a].max(k[a]);
+/// Points ordered by voxel: one `u64` per point, `(voxel key - min key) << index_bits | index`,
+/// sorted. The key's three fields are packed in `[i64; 3]` order, so the entries sort by key,
+/// then by input index: a voxel's members are a run, in input order.
+pub(crate) struct VoxelOrder {
+    entries: Vec<u64>,
+    index_bits: u32,
+}
+
+impl VoxelOrder {
+    /// `None` when key offsets and index together need more than 64 bits.
+    pub(crate) fn new(keys: &[[i64; 3]]) -> Option<VoxelOrder> {
+        let index_bits = (u64::BITS - (keys.len() as u64).leading_zeros()).max(1);
+        let (mut lo, mut hi) = ([i64::MAX; 3], [i64::MIN; 3]);
+        for k in keys {
+            for a in 0..3 {
+                lo[a] = lo[a].min(k[a]);
+                hi[a] = hi[a].max(k[a]);
+            }
         }
-    }
-    // bits per axis for the span of keys (0 for an axis with one value)
-    let mut bits = [0u32; 3];
-    for a in 0..3 {
-        let span = u64::try_from(hi[a].checked_sub(lo[a])?).ok()?;
-        bits[a] = u64::BITS - span.leading_zeros();
-    }
-    if bits.iter().sum::<u32>() > 32 {
-        return None;
-    }
-    let mut packed: Vec<u64> = keys
-        .iter()
-        .enumerate()
-        .map(|(i, k)| {
-            // fits: each offset is below 2^bits[a], checked above
+        // bits per axis for the span of keys (0 for an axis with one value)
+        let mut bits = [0u32; 3];
+        for a in 0..3 {
+            let span = u64::try_from(hi[a].checked_sub(lo[a])?).ok()?;
+            bits[a] = u64::BITS - span.leading_zeros();
+        }
+        if bits.iter().sum::<u32>() + index_bits > u64::BITS {
+            return None;
+        }
+        let pack = |(i, k): (usize, &[i64; 3])| {
+            // fits: each offset is below 2^bits[a] and the index below 2^index_bits
             let off = |a: usize| (k[a] - lo[a]) as u64;
             let key = (((off(0) << bits[1]) | off(1)) << bits[2]) | off(2);
-            (key << 32) | i as u64
+            (key << index_bits) | i as u64
+        };
+        let mut entries: Vec<u64>;
+        // the entries are distinct, so any sort gives the one order
+        if keys.len() >= PARALLEL_MIN_POINTS {
+            entries = keys.par_iter().enumerate().map(pack).collect();
+            entries.par_sort_unstable();
+        } else {
+            entries = keys.iter().enumerate().map(pack).collect();
+            entries.sort_unstable();
+        }
+        Some(VoxelOrder {
+            entries,
+            index_bits,
         })
-        .collect();
-    // the entries are distinct, so any sort gives the one order
-    if packed.len() >= PARALLEL_MIN_POINTS {
-        packed.par_sort_unstable();
-    } else {
-        packed.sort_unstable();
     }
-    Some(packed)
-}
 
-/// The voxels of [`sorted_by_voxel`]'s output, in key order: runs of equal keys.
-pub(crate) fn voxel_cells(sorted: &[u64]) -> impl Iterator<Item = &[u64]> {
-    sorted.chunk_by(|a, b| a >> 32 == b >> 32)
-}
+    fn same_voxel(&self) -> impl Fn(&u64, &u64) -> bool + Sync + '_ {
+        move |a, b| a >> self.index_bits == b >> self.index_bits
+    }
 
-/// The input index of one entry of [`sorted_by_voxel`]'s output.
-pub(crate) fn member_index(entry: u64) -> usize {
-    (entry & u64::from(u32::MAX)) as usize
+    /// The voxels in key order: runs of entries.
+    pub(crate) fn cells(&self) -> impl Iterator<Item = &[u64]> {
+        self.entries.chunk_by(self.same_voxel())
+    }
+
+    /// [`Self::cells`] for rayon (`collect` into a `Vec` keeps key order).
+    pub(crate) fn par_cells(&self) -> impl ParallelIterator<Item = &[u64]> + '_ {
+        self.entries.par_chunk_by(self.same_voxel())
+    }
+
+    /// The input index of an entry.
+    pub(crate) fn index(&self, entry: u64) -> usize {
+        (entry & ((1u64 << self.index_bits) - 1)) as usize
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// The input index of each voxel's first point, ascending: what a pass in input order
+    /// keeping each point whose voxel it has not seen keeps.
+    pub(crate) fn first_of_each(&self) -> Vec<usize> {
+        let mut first: Vec<usize> = self
+            .cells()
+            .filter_map(|c| c.first().map(|e| self.index(*e)))
+            .collect();
+        first.sort_unstable();
+        first
+    }
 }
 
 /// Per voxel (a run of equal keys in `sorted`, members in input order) the index of the member
 /// closest to the voxel's mean, ties to the earlier; in key order.
 fn closest_to_centroid_sorted<T: Sync>(
     items: &[T],
-    sorted: &[u64],
+    order: &VoxelOrder,
     pos: &(impl Fn(&T) -> Vector3<f64> + Sync),
 ) -> Vec<usize> {
     let closest = |cell: &[u64]| -> Option<usize> {
-        let at = |v: &u64| items.get(member_index(*v)).map(pos);
+        let at = |v: &u64| items.get(order.index(*v)).map(pos);
         let mut sum = Vector3::zeros();
         for p in cell.iter().filter_map(at) {
             sum += p;
@@ -303,20 +335,17 @@ fn closest_to_centroid_sorted<T: Sync>(
             if let Some(p) = at(v) {
                 let d = (p - mean).norm_squared();
                 if d < best.0 {
-                    best = (d, Some(member_index(*v)));
+                    best = (d, Some(order.index(*v)));
                 }
             }
         }
         best.1
     };
-    if sorted.len() >= PARALLEL_MIN_POINTS {
+    if order.len() >= PARALLEL_MIN_POINTS {
         // each voxel on its own, collected in key order
-        sorted
-            .par_chunk_by(|a, b| a >> 32 == b >> 32)
-            .filter_map(closest)
-            .collect()
+        order.par_cells().filter_map(closest).collect()
     } else {
-        voxel_cells(sorted).filter_map(closest).collect()
+        order.cells().filter_map(closest).collect()
     }
 }
 
@@ -446,7 +475,7 @@ mod tests {
 
     /// The sorted grouping picks exactly the points the hash-map grouping picks, in the same
     /// order, for clouds that pack (dense, negative coordinates, one voxel, one axis flat) and
-    /// for one that does not (a far outlier makes the keys span more than 32 bits).
+    /// for one that does not (a far outlier makes the keys span more than 64 bits with the index).
     #[test]
     fn sorted_and_hashed_voxel_grouping_agree() {
         let mut u = uniform(0x5eed);
@@ -461,7 +490,7 @@ mod tests {
             .collect();
         let one = vec![Vector3::new(0.1, 0.1, 0.1); 7];
         let mut far = cloud.clone();
-        far.push(Vector3::new(1e9, -1e9, 5e8));
+        far.push(Vector3::new(1e15, -1e15, 5e14));
         for (name, pts, leaf, packs) in [
             ("dense", &cloud, 0.4, true),
             ("fine", &cloud, 0.05, true),
@@ -470,12 +499,16 @@ mod tests {
             ("far outlier", &far, 0.4, false),
         ] {
             let keys: Vec<[i64; 3]> = pts.iter().map(|p| voxel_key(p, leaf)).collect();
-            let sorted = sorted_by_voxel(&keys);
-            assert_eq!(sorted.is_some(), packs, "{name}");
+            let order = VoxelOrder::new(&keys);
+            assert_eq!(order.is_some(), packs, "{name}");
             let hashed = closest_to_centroid_hashed(pts, &keys, &|p: &Vector3<f64>| *p);
-            if let Some(sorted) = sorted {
-                let by_sort = closest_to_centroid_sorted(pts, &sorted, &|p: &Vector3<f64>| *p);
+            if let Some(order) = order {
+                let by_sort = closest_to_centroid_sorted(pts, &order, &|p: &Vector3<f64>| *p);
                 assert_eq!(by_sort, hashed, "{name}");
+                // first come, first kept, in input order
+                let mut seen = std::collections::HashSet::new();
+                let first: Vec<usize> = (0..keys.len()).filter(|&i| seen.insert(keys[i])).collect();
+                assert_eq!(order.first_of_each(), first, "{name}");
             }
             let down = voxel_downsample(pts, leaf, |p| *p);
             assert_eq!(down.len(), hashed.len(), "{name}");

@@ -13,7 +13,7 @@ use crate::error::Result;
 use crate::geom::Pose;
 use crate::io::spill::{SpillFile, codec};
 use crate::output::MapCloud;
-use crate::spatial::voxel_key;
+use crate::spatial::{VoxelOrder, voxel_key};
 use crate::sync::Sweep;
 use crate::time::Stamp;
 use nalgebra::Point3;
@@ -116,10 +116,8 @@ impl GlobalMap {
     /// Adds a keyframe from a deskewed sweep (points in each LiDAR's frame at the sweep end).
     /// Fails only when the temporary file cannot be written.
     pub fn add_keyframe(&mut self, sweep: &Sweep, rig: &Rig, world_from_body: &Pose) -> Result<()> {
-        let mut seen =
-            FxHashSet::with_capacity_and_hasher(sweep.num_points(), rustc_hash::FxBuildHasher);
-        let mut record = Vec::new();
         let (r_min, r_max) = (self.params.min_range_m, self.params.max_range_m);
+        let mut points = Vec::with_capacity(sweep.num_points());
         for sp in &sweep.lidars {
             let Some(lidar) = rig.lidar(sp.sensor) else {
                 continue;
@@ -127,21 +125,35 @@ impl GlobalMap {
             for p in &sp.points {
                 let l = Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
                 let r = l.coords.norm();
-                if !(r >= r_min && r <= r_max) {
-                    continue;
-                }
-                let b = lidar.body_from_lidar * l;
-                let b = [b.x, b.y, b.z];
-                if seen.insert(voxel_key(&b.into(), self.params.voxel_m)) {
-                    KeyPoint {
-                        xyz: [b[0] as f32, b[1] as f32, b[2] as f32],
-                        intensity: p.intensity,
-                        t: p.t,
-                        sensor: sp.sensor.0,
-                    }
-                    .encode(&mut record);
+                if r >= r_min && r <= r_max {
+                    let b = lidar.body_from_lidar * l;
+                    points.push((b.coords, p, sp.sensor.0));
                 }
             }
+        }
+        // the first point of each voxel, in input order
+        let keys: Vec<[i64; 3]> = points
+            .iter()
+            .map(|(b, _, _)| voxel_key(b, self.params.voxel_m))
+            .collect();
+        let kept: Vec<usize> = match VoxelOrder::new(&keys) {
+            Some(order) => order.first_of_each(),
+            None => {
+                let mut seen = FxHashSet::default();
+                (0..keys.len())
+                    .filter(|&i| keys.get(i).is_some_and(|k| seen.insert(*k)))
+                    .collect()
+            }
+        };
+        let mut record = Vec::with_capacity(kept.len() * KEYPOINT_LEN);
+        for (b, p, sensor) in kept.iter().filter_map(|&i| points.get(i)) {
+            KeyPoint {
+                xyz: [b.x as f32, b.y as f32, b.z as f32],
+                intensity: p.intensity,
+                t: p.t,
+                sensor: *sensor,
+            }
+            .encode(&mut record);
         }
         self.clouds.push(&record)?;
         self.world_from_body.push(*world_from_body);

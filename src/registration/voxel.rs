@@ -50,13 +50,14 @@ pub fn downsample(points: &[Vector3<f64>], voxel_size_m: f64) -> Vec<Vector3<f64
         .filter_map(|p| voxel_key(p, inv).map(|k| (k.map(i64::from), *p)))
         .collect();
     let keys: Vec<[i64; 3]> = keyed.iter().map(|(k, _)| *k).collect();
-    match crate::spatial::sorted_by_voxel(&keys) {
+    match crate::spatial::VoxelOrder::new(&keys) {
         // members of a voxel come out in input order: the same sums as the hash map's
-        Some(sorted) => crate::spatial::voxel_cells(&sorted)
+        Some(order) => order
+            .cells()
             .map(|cell| {
                 let mut sum = Vector3::zeros();
                 for v in cell {
-                    if let Some((_, p)) = keyed.get(crate::spatial::member_index(*v)) {
+                    if let Some((_, p)) = keyed.get(order.index(*v)) {
                         sum += p;
                     }
                 }
@@ -67,7 +68,7 @@ pub fn downsample(points: &[Vector3<f64>], voxel_size_m: f64) -> Vec<Vector3<f64
     }
 }
 
-/// The centroids through a hash map of voxel cells, for keys [`crate::spatial::sorted_by_voxel`]
+/// The centroids through a hash map of voxel cells, for keys [`crate::spatial::VoxelOrder`]
 /// cannot pack.
 fn centroids_hashed(keyed: &[([i64; 3], Vector3<f64>)]) -> Vec<Vector3<f64>> {
     let mut map: FxHashMap<[i64; 3], Cell> = FxHashMap::default();
