@@ -4,10 +4,13 @@
 Called by scripts/bench.sh (which builds mmslam and picks the Python); see that file for usage.
 
 For every mmslam mode (fused = VLP-16 + Horizon + IMU, velodyne = VLP-16 + IMU, livox =
-Horizon + IMU) it runs `mmslam run BAG --rig rig.toml --out DIR [--lidars NAME]` under
-`/usr/bin/time -v`, reads `run.json` (`timings.stages_s`, `status.sweeps`) and scores
-`trajectory.tum` with `mmslam eval --gt gt.tum` (SE(3)-aligned ATE). Then it runs the peers on
-the same ROS 1 bag, one at a time, each under `/usr/bin/time -v`:
+Horizon + IMU) it runs `mmslam run BAG --rig rig.toml --out DIR [--lidars NAME] [--config FILE]`
+under `/usr/bin/time -v` (`--mmslam-config FILE` gives every mmslam run that configuration, e.g.
+`[odometry] mode = "window"`; its text is kept in bench.json and bench.md; `--label TEXT` tags the
+mmslam rows, e.g. "mmslam fused (V+H+IMU) [window]", so two script runs can be put side by
+side), reads `run.json` (`timings.stages_s`, `status.sweeps`) and scores `trajectory.tum` with
+`mmslam eval --gt gt.tum` (SE(3)-aligned ATE). Then it runs the peers on the same ROS 1 bag,
+one at a time, each under `/usr/bin/time -v`:
 
 - KISS-ICP 1.3.0 (`kiss_icp_pipeline`, VLP-16 topic only, scripts/peers/kiss_<--kiss-config>.yaml);
 - RKO-LIO 0.4.0 (VLP-16 + IMU, scripts/peers/rko_lio_run.py: the CLI's pipeline with the IMU
@@ -199,6 +202,11 @@ class Scenario:
 
 # ---------------------------------------------------------------- mmslam
 
+def mmslam_label(mode: str, a) -> str:
+    """The row label of an mmslam mode, with the --label tag if one was given."""
+    return f"{MODE_LABEL[mode]} [{a.label}]" if getattr(a, "label", None) else MODE_LABEL[mode]
+
+
 def run_mmslam(binary: Path, sc: Scenario, mode: str, out: Path, a) -> dict:
     wd = out / f"mmslam_{mode}"
     shutil.rmtree(wd, ignore_errors=True)
@@ -208,7 +216,10 @@ def run_mmslam(binary: Path, sc: Scenario, mode: str, out: Path, a) -> dict:
         cmd += ["--threads", str(a.threads)]
     if a.no_loops:
         cmd.append("--no-loops")
-    row = {"tool": "mmslam", "mode": mode, "label": MODE_LABEL[mode], **timed(cmd, wd, "mmslam", a.nice)}
+    if a.mmslam_config:
+        cmd += ["--config", str(a.mmslam_config)]
+    row = {"tool": "mmslam", "mode": mode, "label": mmslam_label(mode, a),
+           **timed(cmd, wd, "mmslam", a.nice)}
     rj = wd / "run" / "run.json"
     if row["rc"] != 0 or not rj.exists():
         row["error"] = f"mmslam run failed (rc {row['rc']}): {log_tail(wd, 'mmslam')}"
@@ -405,8 +416,12 @@ def markdown(res: dict) -> str:
          f"Date {res['date_utc']}, machine: {res['machine']['cpu']}, {res['machine']['cores']} cores, "
          f"mmslam `{res['machine']['mmslam_commit']}`; load average before / after: "
          f"{res['load_start']} / {res['load_end']}. Command: `{res['command']}`",
-         "",
-         "| tool | wall [s] | CPU user+sys [s] | ms/sweep (wall) | ms/sweep (CPU) | sweeps/s | real-time factor "
+         ""]
+    cfg = res["settings"].get("mmslam_config")
+    if cfg:
+        L += [f"mmslam configuration (`--config {cfg['path']}`):", "", "```toml",
+              cfg["text"].rstrip("\n"), "```", ""]
+    L += ["| tool | wall [s] | CPU user+sys [s] | ms/sweep (wall) | ms/sweep (CPU) | sweeps/s | real-time factor "
          "(wall / CPU) | peak RSS [MB] (anon / file) | ATE RMSE [cm] | end-to-end [cm] | ATE in VLP-16 frame [cm] | note |",
          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in res["runs"]:
@@ -505,12 +520,20 @@ def main() -> int:
                     help="RKO-LIO defaults, or voxel 0.5 m / range 30 m (peers.md's room config). "
                          "GenZ-LIO always uses its default/velodyne.yaml")
     ap.add_argument("--no-loops", action="store_true", help="mmslam --no-loops")
+    ap.add_argument("--mmslam-config", type=Path, default=None, metavar="FILE",
+                    help="passed as --config FILE to every mmslam run (its text goes into bench.json/md)")
+    ap.add_argument("--label", default=None, help="tag for the mmslam rows, e.g. window: "
+                    "'mmslam fused (V+H+IMU) [window]'")
     ap.add_argument("--nice", type=int, default=10, help="niceness of every measured process")
     ap.add_argument("--venv-peers", type=Path, default=REPO / ".venv-peers")
     ap.add_argument("--venv-genz", type=Path, default=REPO / ".venv-genz")
     ap.add_argument("--command", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
     a.venv_peers, a.venv_genz = a.venv_peers.absolute(), a.venv_genz.absolute()
+    if a.mmslam_config:
+        a.mmslam_config = a.mmslam_config.absolute()
+        if not a.mmslam_config.is_file():
+            raise SystemExit(f"bench: --mmslam-config {a.mmslam_config} is not a file")
     modes = [m for m in a.modes.split(",") if m]
     peers = [p for p in a.peers.split(",") if p]
     for m in modes:
@@ -530,13 +553,19 @@ def main() -> int:
            "settings": {"nice": a.nice, "mmslam_threads": a.threads, "peer_threads": a.peer_threads,
                         "no_loops": a.no_loops, "kiss_config": a.kiss_config,
                         "rko_config": a.rko_config}, "runs": []}
+    if a.mmslam_config:  # only with the option, so the default bench.json is unchanged
+        res["settings"]["mmslam_config"] = {"path": str(a.mmslam_config),
+                                            "text": a.mmslam_config.read_text()}
+    if a.label:
+        res["settings"]["label"] = a.label
     jobs = [(m, lambda m=m: run_mmslam(binary, sc, m, out, a)) for m in modes]
     jobs += [(p, lambda p=p: PEERS[p](binary, sc, out, a)) for p in peers]
     for key, job in jobs:
         try:
             r = job()
         except Exception as e:  # a broken tool gives a row, not a crash
-            r = {"tool": key if key in PEERS else "mmslam", "label": PEER_LABEL.get(key, MODE_LABEL.get(key, key)),
+            r = {"tool": key if key in PEERS else "mmslam",
+                 "label": PEER_LABEL[key] if key in PEERS else mmslam_label(key, a),
                  "error": f"{type(e).__name__}: {e}"}
         derive(r, sc)
         res["runs"].append(r)

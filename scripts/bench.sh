@@ -3,7 +3,7 @@
 # on the same simulator bag, each under /usr/bin/time -v, scored with `mmslam eval --gt gt.tum`.
 #   scripts/bench.sh SCENARIO_DIR [--modes fused,velodyne,livox] [--peers kiss,rko,genz] [--out DIR]
 #                    [--threads N] [--peer-threads 2] [--kiss-config default|indoor] [--rko-config default|indoor] [--no-loops]
-#                    [--nice 10]
+#                    [--nice 10] [--mmslam-config FILE] [--label TEXT]
 # SCENARIO_DIR is a simulator output folder (data/sim/<s>/: <s>.bag, rig.toml, gt.tum,
 # gt_velodyne_sweeps.tum). Writes OUT (default results/bench/<s>)/{bench.json,bench.md,bench_<s>.png}
 # and prints the table and the ratios "peer time / mmslam fused time".
