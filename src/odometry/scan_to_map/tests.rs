@@ -182,13 +182,34 @@ fn errors(a: &Pose, b: &Pose) -> (f64, f64) {
     (d.translation.vector.norm(), d.rotation.angle().to_degrees())
 }
 
+/// The room's map, a scan of it (600 edges, 4,000 planes, +-5 mm noise) from the true pose,
+/// and a prediction 0.34 m / 3.2 deg off.
+struct RoomScan {
+    map: LocalMap,
+    truth: Pose,
+    frame: MergedFrame,
+    prediction: Pose,
+}
+
+fn room_scan() -> RoomScan {
+    let (faces, segs) = room();
+    let truth = pose([0.8, -0.5, 1.2], [2.0, -1.0, 30.0]);
+    RoomScan {
+        map: map_of(&faces, &segs),
+        truth,
+        frame: scan(&faces, &segs, &truth, (600, 4000), 40.0, 0.005),
+        prediction: truth * pose([0.25, -0.2, 0.1], [1.0, 0.0, 3.0]),
+    }
+}
+
 #[test]
 fn room_scan_is_registered_within_a_millimetre() {
-    let (faces, segs) = room();
-    let map = map_of(&faces, &segs);
-    let truth = pose([0.8, -0.5, 1.2], [2.0, -1.0, 30.0]);
-    let frame = scan(&faces, &segs, &truth, (600, 4000), 40.0, 0.005);
-    let prediction = truth * pose([0.25, -0.2, 0.1], [1.0, 0.0, 3.0]);
+    let RoomScan {
+        map,
+        truth,
+        frame,
+        prediction,
+    } = room_scan();
     // every plane registered (the budget's thinning has its own test below): the match counts
     // check the correspondence search
     let params = ScanToMapParams {
@@ -335,13 +356,14 @@ fn plane_budget_thins_the_registered_planes_evenly() {
 /// default budget: the thinned planes (0.5 m leaf) register as precisely.
 #[test]
 fn room_scan_within_the_plane_budget_is_registered_within_a_millimetre() {
-    let (faces, segs) = room();
-    let map = map_of(&faces, &segs);
-    let truth = pose([0.8, -0.5, 1.2], [2.0, -1.0, 30.0]);
-    let frame = scan(&faces, &segs, &truth, (600, 4000), 40.0, 0.005);
+    let RoomScan {
+        map,
+        truth,
+        frame,
+        prediction,
+    } = room_scan();
     let params = ScanToMapParams::default();
     assert!(frame.planes.len() > params.max_planes);
-    let prediction = truth * pose([0.25, -0.2, 0.1], [1.0, 0.0, 3.0]);
     let res = scan_to_map(&frame, &map, &prediction, &params);
     let (dt, dr) = errors(&truth, &res.world_from_body);
     assert!(dt < 1e-3 && dr < 0.01, "error {dt} m, {dr} deg");
