@@ -304,15 +304,29 @@ impl VoxelOrder {
         self.entries.len()
     }
 
-    /// The input index of each voxel's first point, ascending: what a pass in input order
-    /// keeping each point whose voxel it has not seen keeps.
-    pub(crate) fn first_of_each(&self) -> Vec<usize> {
+    /// The input index of each voxel's first point, ascending ([`first_per_voxel`]).
+    fn first_of_each(&self) -> Vec<usize> {
         let mut first: Vec<usize> = self
             .cells()
             .filter_map(|c| c.first().map(|e| self.index(*e)))
             .collect();
         first.sort_unstable();
         first
+    }
+}
+
+/// The input index of each voxel's first point, ascending: what a pass in input order keeping
+/// each point whose voxel it has not seen keeps ([`VoxelOrder`], or that pass through a hash
+/// set for keys that do not pack).
+pub(crate) fn first_per_voxel(keys: &[[i64; 3]]) -> Vec<usize> {
+    match VoxelOrder::new(keys) {
+        Some(order) => order.first_of_each(),
+        None => {
+            let mut seen = rustc_hash::FxHashSet::default();
+            (0..keys.len())
+                .filter(|&i| keys.get(i).is_some_and(|k| seen.insert(*k)))
+                .collect()
+        }
     }
 }
 
@@ -505,11 +519,11 @@ mod tests {
             if let Some(order) = order {
                 let by_sort = closest_to_centroid_sorted(pts, &order, &|p: &Vector3<f64>| *p);
                 assert_eq!(by_sort, hashed, "{name}");
-                // first come, first kept, in input order
-                let mut seen = std::collections::HashSet::new();
-                let first: Vec<usize> = (0..keys.len()).filter(|&i| seen.insert(keys[i])).collect();
-                assert_eq!(order.first_of_each(), first, "{name}");
             }
+            // first come, first kept, in input order (either path)
+            let mut seen = std::collections::HashSet::new();
+            let first: Vec<usize> = (0..keys.len()).filter(|&i| seen.insert(keys[i])).collect();
+            assert_eq!(first_per_voxel(&keys), first, "{name}");
             let down = voxel_downsample(pts, leaf, |p| *p);
             assert_eq!(down.len(), hashed.len(), "{name}");
             let mut cells: Vec<[i64; 3]> = keys.clone();

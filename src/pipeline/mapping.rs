@@ -13,7 +13,7 @@ use crate::error::Result;
 use crate::geom::Pose;
 use crate::io::spill::{SpillFile, codec};
 use crate::output::MapCloud;
-use crate::spatial::{VoxelOrder, voxel_key};
+use crate::spatial::{first_per_voxel, voxel_key};
 use crate::sync::Sweep;
 use crate::time::Stamp;
 use nalgebra::Point3;
@@ -136,15 +136,7 @@ impl GlobalMap {
             .iter()
             .map(|(b, _, _)| voxel_key(b, self.params.voxel_m))
             .collect();
-        let kept: Vec<usize> = match VoxelOrder::new(&keys) {
-            Some(order) => order.first_of_each(),
-            None => {
-                let mut seen = FxHashSet::default();
-                (0..keys.len())
-                    .filter(|&i| keys.get(i).is_some_and(|k| seen.insert(*k)))
-                    .collect()
-            }
-        };
+        let kept = first_per_voxel(&keys);
         let mut record = Vec::with_capacity(kept.len() * KEYPOINT_LEN);
         for (b, p, sensor) in kept.iter().filter_map(|&i| points.get(i)) {
             KeyPoint {
