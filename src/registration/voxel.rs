@@ -45,11 +45,10 @@ pub fn downsample(points: &[Vector3<f64>], voxel_size_m: f64) -> Vec<Vector3<f64
             .collect();
     }
     let inv = 1.0 / voxel_size_m;
-    let keyed: Vec<([i64; 3], Vector3<f64>)> = points
+    let (keys, kept): (Vec<[i64; 3]>, Vec<Vector3<f64>>) = points
         .iter()
         .filter_map(|p| voxel_key(p, inv).map(|k| (k.map(i64::from), *p)))
-        .collect();
-    let keys: Vec<[i64; 3]> = keyed.iter().map(|(k, _)| *k).collect();
+        .unzip();
     match crate::spatial::VoxelOrder::new(&keys) {
         // members of a voxel come out in input order: the same sums as the hash map's
         Some(order) => order
@@ -57,22 +56,22 @@ pub fn downsample(points: &[Vector3<f64>], voxel_size_m: f64) -> Vec<Vector3<f64
             .map(|cell| {
                 let mut sum = Vector3::zeros();
                 for v in cell {
-                    if let Some((_, p)) = keyed.get(order.index(*v)) {
+                    if let Some(p) = kept.get(order.index(*v)) {
                         sum += p;
                     }
                 }
                 sum / cell.len().max(1) as f64
             })
             .collect(),
-        None => centroids_hashed(&keyed),
+        None => centroids_hashed(&keys, &kept),
     }
 }
 
-/// The centroids through a hash map of voxel cells, for keys [`crate::spatial::VoxelOrder`]
-/// cannot pack.
-fn centroids_hashed(keyed: &[([i64; 3], Vector3<f64>)]) -> Vec<Vector3<f64>> {
+/// The centroids of `points` (voxel `keys` alongside) through a hash map of voxel cells, for
+/// keys [`crate::spatial::VoxelOrder`] cannot pack.
+fn centroids_hashed(keys: &[[i64; 3]], points: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
     let mut map: FxHashMap<[i64; 3], Cell> = FxHashMap::default();
-    for (k, p) in keyed {
+    for (k, p) in keys.iter().zip(points) {
         let e = map.entry(*k).or_insert((Vector3::zeros(), 0));
         e.0 += p;
         e.1 += 1;
@@ -120,11 +119,11 @@ mod tests {
             .map(|_| Vector3::new(30.0 * u(), 20.0 * u(), 4.0 * u()))
             .collect();
         let inv = 1.0 / 0.25;
-        let keyed: Vec<([i64; 3], Vector3<f64>)> = pts
+        let (keys, kept): (Vec<[i64; 3]>, Vec<Vector3<f64>>) = pts
             .iter()
             .filter_map(|p| voxel_key(p, inv).map(|k| (k.map(i64::from), *p)))
-            .collect();
-        let want = centroids_hashed(&keyed);
+            .unzip();
+        let want = centroids_hashed(&keys, &kept);
         let got = downsample(&pts, 0.25);
         assert!(want.len() > 10_000);
         assert_eq!(got, want);
