@@ -5,10 +5,10 @@
 //!
 //! Four threads, each fed in order through a bounded queue: `reader` (decode and sync),
 //! `front_end` (deskew, features, merge; with `[deskew] state_lag_sweeps > 0` one sweep ahead,
-//! deskewing from a lagged state that the estimator corrects), the estimator here (prediction, registration, sliding window,
-//! local map) and `back_end` (global map, loop closure). Only the motion state flows back, to
-//! the front end, always the state after a fixed earlier sweep: the outputs do not depend on
-//! how the threads interleave.
+//! deskewing from a lagged state that the estimator corrects), the estimator here (prediction,
+//! registration, sliding window, local map) and `back_end` (global map, loop closure). Only the
+//! motion state flows back, to the front end, always the state after a fixed earlier sweep: the
+//! outputs do not depend on how the threads interleave.
 
 mod back_end;
 mod front_end;
