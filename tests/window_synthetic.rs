@@ -245,3 +245,47 @@ fn marginalization_keeps_the_newest_estimate() {
     assert!(dv < 0.01, "velocity differs by {dv} m/s");
     assert!(db < 0.01, "accel bias differs by {db} m/s^2");
 }
+
+/// A sweep between keyframes is estimated from the newest keyframe's state *as uncertain as
+/// the window knows it*: right after the first keyframe, whose velocity came in 5 cm/s off
+/// and is known only to its 2 cm/s prior, the sweep 0.5 s later must follow its LiDAR
+/// factor (the room, 3 mm noise) instead of integrating the wrong velocity as exact (2.5 cm).
+#[test]
+fn sweep_between_keyframes_follows_lidar_when_the_keyframe_velocity_is_uncertain() {
+    let mut rng = Rng(0x5eed_1234_abcd_0002);
+    let meas = imu(&mut rng);
+    let world = room();
+    let mut window = SlidingWindow::new(
+        &params(5),
+        &LocalMapParams::default(),
+        gravity_world(9.80665),
+        NOISE,
+    );
+    let v_error = Vector3::new(0.05, 0.0, 0.0);
+    let initial = ImuState {
+        world_from_body: pose(0.0),
+        v_world: velocity(0.0) + v_error,
+        bias: true_bias(),
+    };
+    let first = frame(0.0, &world, &mut rng);
+    let empty = LocalMap::new(&LocalMapParams::default());
+    window
+        .push(Stamp::from_secs_f64(0.0), &first, initial, &meas, &empty)
+        .unwrap();
+    let mut map = LocalMap::new(&LocalMapParams::default());
+    map.insert(&pose(0.0), &first);
+    let t = 0.5;
+    let sweep = frame(t, &world, &mut rng);
+    let truth = pose(t);
+    let start = Pose::from_parts(
+        Translation3::from(truth.translation.vector + v_error * t),
+        truth.rotation,
+    );
+    let state = window
+        .refine_frame(Stamp::from_secs_f64(t), &sweep, &map, &start, &meas)
+        .unwrap()
+        .expect("a refined state");
+    let dp = (state.world_from_body.translation.vector - truth.translation.vector).norm();
+    println!("sweep position error {:.2} mm", dp * 1e3);
+    assert!(dp < 0.003, "position error {dp} m");
+}

@@ -40,13 +40,13 @@ use crate::imu::{ImuMeasurement, ImuState, PreintParams, Preintegration};
 use crate::merge::MergedFrame;
 use crate::solver::factors::{
     BiasRandomWalkFactor, GravityMagnitudeFactor, ImuFactor, MarginalPriorFactor, PriorFactor,
-    imu::ImuKeys,
+    imu::ImuKeys, sqrt_information,
 };
 use crate::solver::{
     Factor, LmParams, Loss, MarginalParams, Problem, SolveReport, Value, VarId, marginalize,
 };
 use crate::time::Stamp;
-use nalgebra::Vector3;
+use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
@@ -199,6 +199,10 @@ pub struct SlidingWindow {
     /// `links[i]` preintegrates from `keyframes[i]` to `keyframes[i + 1]`.
     links: VecDeque<Preintegration>,
     prior: Option<MarginalPriorFactor>,
+    /// The newest keyframe's state `[pose, velocity, bias]` as the window knows it after its
+    /// last solve (a Gaussian at the estimate with the marginal information of the whole
+    /// window): the IMU factor of a non-keyframe sweep starts from it.
+    newest: Option<MarginalPriorFactor>,
     map: LocalMap,
     map_params: LocalMapParams,
     next_seq: u64,
@@ -231,6 +235,7 @@ impl SlidingWindow {
             keyframes: VecDeque::new(),
             links: VecDeque::new(),
             prior: None,
+            newest: None,
             map: LocalMap::new(map),
             map_params: map.clone(),
             next_seq: 0,
@@ -268,9 +273,12 @@ impl SlidingWindow {
     }
 
     /// A non-keyframe sweep: its pose and velocity solved against `map` (its LiDAR factor)
-    /// and the IMU factor from the newest keyframe, whose state (and bias) is held fixed.
-    /// Starts from `pose` (scan-to-map) and the IMU-propagated velocity; `None` before the
-    /// first keyframe or when the IMU interval is empty.
+    /// and the IMU factor from the newest keyframe. That keyframe's state enters with what the
+    /// window knows of it (its marginal: a velocity or accelerometer bias the window could not
+    /// pin down stays free for the sweep's LiDAR factor to correct, instead of being integrated
+    /// as exact; held fixed only when the marginal is singular). Starts from `pose`
+    /// (scan-to-map) and the IMU-propagated velocity; `None` before the first keyframe or when
+    /// the IMU interval is empty.
     pub fn refine_frame(
         &self,
         t: Stamp,
@@ -300,8 +308,15 @@ impl SlidingWindow {
             p.add_variable(pose_id(k), Value::Pose(kf.state.world_from_body));
             p.add_variable(vel_id(k), Value::Vec3(kf.state.v_world));
             p.add_variable(bias_id(k), Value::Bias(kf.state.bias));
-            for id in [pose_id(k), vel_id(k), bias_id(k)] {
-                p.set_constant(id, true);
+            match &self.newest {
+                Some(prior) => {
+                    p.add_factor(Box::new(prior.clone()), None)?;
+                }
+                None => {
+                    for id in [pose_id(k), vel_id(k), bias_id(k)] {
+                        p.set_constant(id, true);
+                    }
+                }
             }
             p.add_variable(pose_id(j), Value::Pose(state.world_from_body));
             p.add_variable(vel_id(j), Value::Vec3(state.v_world));
@@ -411,6 +426,8 @@ impl SlidingWindow {
             gravity_tilt_deg: 0.0,
         };
         if self.keyframes.len() < 2 {
+            let (problem, _) = self.build(map)?;
+            self.newest = self.newest_marginal(&problem)?.map(|m| m.0);
             return Ok((report, None));
         }
         let lm = LmParams {
@@ -433,8 +450,12 @@ impl SlidingWindow {
             report.lidar_gated = gated;
             report.rounds += 1;
         }
-        if let (Some(p), Some(kf)) = (&last, self.keyframes.back()) {
-            report.bias_sigma = bias_sigma(p, bias_id(kf.seq))?;
+        self.newest = None;
+        if let Some(p) = &last {
+            if let Some((prior, bias_sigma)) = self.newest_marginal(p)? {
+                self.newest = Some(prior);
+                report.bias_sigma = Some(bias_sigma);
+            }
         }
         report.gravity_tilt_deg = self.gravity.angle(&self.gravity_initial).to_degrees();
         Ok((report, last))
@@ -627,6 +648,32 @@ impl SlidingWindow {
         }
     }
 
+    /// The newest keyframe's marginal after a solve of `p`: a prior at its current state
+    /// `[pose, velocity, bias]` with the marginal information, and the bias standard
+    /// deviations `[gyro (rad/s); accel (m/s^2)]`. `None` when the information is singular.
+    fn newest_marginal(&self, p: &Problem) -> Result<Option<(MarginalPriorFactor, [f64; 6])>> {
+        let Some(kf) = self.keyframes.back() else {
+            return Ok(None);
+        };
+        let keys = vec![pose_id(kf.seq), vel_id(kf.seq), bias_id(kf.seq)];
+        let Some(cov) = marginal_covariance(p, &keys)? else {
+            return Ok(None);
+        };
+        let n = cov.nrows();
+        let mut bias_sigma = [0.0; 6];
+        for (k, s) in bias_sigma.iter_mut().enumerate() {
+            *s = cov[(n - 6 + k, n - 6 + k)].max(0.0).sqrt();
+        }
+        let x0 = vec![
+            Value::Pose(kf.state.world_from_body),
+            Value::Vec3(kf.state.v_world),
+            Value::Bias(kf.state.bias),
+        ];
+        let prior = sqrt_information(&cov)
+            .and_then(|l_inv| MarginalPriorFactor::new(keys, x0, l_inv, DVector::zeros(n)));
+        Ok(prior.map(|f| (f, bias_sigma)))
+    }
+
     /// Folds the oldest keyframe (its priors, IMU link and LiDAR factor) into a prior on the
     /// next one, and moves it into the matching map at its final estimate.
     fn marginalize_oldest(
@@ -659,20 +706,23 @@ impl SlidingWindow {
     }
 }
 
-/// Marginal standard deviations of one bias variable: the square roots of the diagonal of its
-/// block of `H^-1` (Gauss-Newton information of the whole window, robust-weighted).
-fn bias_sigma(p: &Problem, id: VarId) -> Result<Option<[f64; 6]>> {
+/// The marginal covariance of `ids` (their blocks of `H^-1`, in that order; `H` the
+/// Gauss-Newton information of the whole problem, robust-weighted). `None` when `H` is
+/// singular or a variable is not free.
+fn marginal_covariance(p: &Problem, ids: &[VarId]) -> Result<Option<DMatrix<f64>>> {
     let (layout, h) = p.information()?;
-    let Some((off, 6)) = layout.find(id) else {
-        return Ok(None);
-    };
+    let mut index = Vec::new();
+    for &id in ids {
+        let Some((off, dim)) = layout.find(id) else {
+            return Ok(None);
+        };
+        index.extend(off..off + dim);
+    }
     let Some(chol) = h.cholesky() else {
         return Ok(None);
     };
     let cov = chol.inverse();
-    let mut out = [0.0; 6];
-    for (k, o) in out.iter_mut().enumerate() {
-        *o = cov[(off + k, off + k)].max(0.0).sqrt();
-    }
-    Ok(Some(out))
+    Ok(Some(DMatrix::from_fn(index.len(), index.len(), |r, c| {
+        cov[(index[r], index[c])]
+    })))
 }
