@@ -69,7 +69,7 @@ fn local_covariance(
 }
 
 /// Regularized covariance and unit normal of one point from its neighbours.
-fn point_covariance(
+pub(crate) fn point_covariance(
     points: &[Vector3<f64>],
     tree: &KdTree,
     p: &Vector3<f64>,

@@ -14,6 +14,7 @@ use crate::error::{Error, Result};
 use crate::geom::Pose;
 use nalgebra::{Matrix3, Matrix6, Vector3};
 use serde::{Deserialize, Serialize};
+use std::sync::OnceLock;
 
 pub use super::solver::RobustKernel;
 
@@ -86,15 +87,18 @@ pub struct RegistrationResult {
     pub condition_number: f64,
 }
 
-/// A downsampled cloud with its kd-tree, covariances and normals.
+/// A downsampled cloud with its kd-tree; each point's covariance and normal are estimated
+/// when a registration first asks for them (a target usually has many points no source point
+/// ever reaches: a loop's submap is ~20 keyframes, its query one). The values do not depend on
+/// the order or the thread that computes them.
 pub struct PreparedCloud {
     pub tree: KdTree,
-    pub covariances: Vec<Matrix3<f64>>,
-    pub normals: Vec<Vector3<f64>>,
+    params: CovarianceParams,
+    shapes: Vec<OnceLock<(Matrix3<f64>, Vector3<f64>)>>,
 }
 
 impl PreparedCloud {
-    /// Downsamples `points` with `voxel_size_m` and estimates covariances.
+    /// Downsamples `points` with `voxel_size_m` and indexes them.
     pub fn new(
         points: &[Vector3<f64>],
         voxel_size_m: f64,
@@ -102,16 +106,35 @@ impl PreparedCloud {
     ) -> Result<Self> {
         let pts = voxel::downsample(points, voxel_size_m);
         let tree = KdTree::new(&pts)?;
-        let (covariances, normals) = covariance::estimate(&pts, &tree, params);
+        let shapes = (0..pts.len()).map(|_| OnceLock::new()).collect();
         Ok(Self {
             tree,
-            covariances,
-            normals,
+            params: params.clone(),
+            shapes,
         })
     }
 
     pub fn points(&self) -> &[Vector3<f64>] {
         self.tree.points()
+    }
+
+    /// Regularized covariance and unit normal of point `j` ([`covariance::point_covariance`]).
+    fn shape(&self, j: usize) -> Option<&(Matrix3<f64>, Vector3<f64>)> {
+        let cell = self.shapes.get(j)?;
+        let p = self.points().get(j)?;
+        Some(cell.get_or_init(|| {
+            covariance::point_covariance(self.points(), &self.tree, p, &self.params)
+        }))
+    }
+
+    /// Covariance of point `j` (identity when it has too few neighbours).
+    pub fn covariance(&self, j: usize) -> Option<&Matrix3<f64>> {
+        self.shape(j).map(|s| &s.0)
+    }
+
+    /// Unit normal of point `j` (zero when it has too few neighbours).
+    pub fn normal(&self, j: usize) -> Option<&Vector3<f64>> {
+        self.shape(j).map(|s| &s.1)
     }
 }
 
@@ -150,8 +173,7 @@ impl CorrespondenceCost for GicpCost<'_> {
         let tp = t * nalgebra::Point3::from(*p);
         let q = self.target.points().get(j)?;
         let r = t.rotation.to_rotation_matrix().into_inner();
-        let c =
-            self.target.covariances.get(j)? + r * self.source.covariances.get(i)? * r.transpose();
+        let c = self.target.covariance(j)? + r * self.source.covariance(i)? * r.transpose();
         Some(Correspondence {
             residual: q - tp.coords,
             information: c.try_inverse()?,

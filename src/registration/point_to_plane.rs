@@ -28,7 +28,7 @@ impl CorrespondenceCost for PlaneCost<'_> {
     fn residual(&self, t: &Pose, i: usize, j: usize) -> Option<Correspondence> {
         let p = self.source.points().get(i)?;
         let tp = t * nalgebra::Point3::from(*p);
-        let n = self.target.normals.get(j)?;
+        let n = self.target.normal(j)?;
         if n.norm_squared() < 0.5 {
             return None;
         }
