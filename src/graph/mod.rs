@@ -285,6 +285,36 @@ impl LoopClosure {
         Ok(Some(rec))
     }
 
+    /// The end of the recording: the newest keyframe is verified even while a cooldown holds
+    /// (the last keyframes after an accepted loop would otherwise never be queried, and where a
+    /// recording returns to its start the drift of its final stretch stays uncorrected). No-op
+    /// when that keyframe was already queried or has no candidate.
+    pub fn finish(&mut self) -> Result<Option<LoopRecord>> {
+        let Some(k) = self.graph.len().checked_sub(1) else {
+            return Ok(None);
+        };
+        let queried = self.report.loops.last().is_some_and(|r| r.query == k);
+        if queried || k >= self.next_query {
+            // `k >= next_query`: it was offered without a cooldown and had no candidate.
+            return Ok(None);
+        }
+        let (Some(c), Some(cloud)) = (
+            loops::find_candidate(&self.graph, k, &self.params),
+            self.clouds.cloud(k)?,
+        ) else {
+            return Ok(None);
+        };
+        let rec = loops::verify(&self.graph, &self.clouds, &cloud, k, &c, &self.params)?;
+        self.report.candidates += 1;
+        if rec.accepted {
+            self.close(&rec)?;
+        } else {
+            self.report.rejected += 1;
+        }
+        self.report.loops.push(rec.clone());
+        Ok(Some(rec))
+    }
+
     /// Adds the loop edge and re-optimizes.
     fn close(&mut self, rec: &LoopRecord) -> Result<()> {
         self.graph.loop_edges.push(Edge {

@@ -206,3 +206,45 @@ fn rerender_keeps_keyframes_exact_and_interpolates_between() {
     // After the last keyframe: rigidly attached to it.
     assert!((r[3].1.translation.vector - Vector3::new(2.0, 0.2, 0.0)).norm() < 1e-9);
 }
+
+#[test]
+fn finish_verifies_the_last_keyframe_inside_a_cooldown() {
+    // Out along x and back to the start, one keyframe per second; the odometry drifts 5 mm
+    // sideways per keyframe. After the first accepted loop the (long) cooldown holds until the
+    // end, so only `finish` can tie the last keyframe to the start.
+    let world = room();
+    let truth: Vec<Pose> = (0..=64)
+        .map(|k| {
+            let s = f64::from(k.min(32) - (k - 32).max(0));
+            pose(-8.0 + 0.5 * s, 0.0, 0.0)
+        })
+        .collect();
+    let params = LoopParams {
+        cooldown_keyframes: 100,
+        ..LoopParams::default()
+    };
+    let mut lc = LoopClosure::new(&params, &GraphParams::default());
+    for (k, t) in truth.iter().enumerate() {
+        let odometry = pose(0.0, 0.005 * k as f64, 0.0) * t;
+        let cloud = voxel::downsample(&body_cloud(&world, t), params.voxel_m);
+        lc.add_keyframe(Stamp::from_secs_f64(k as f64), &odometry, cloud)
+            .unwrap();
+    }
+    let last_error = |lc: &LoopClosure| {
+        (lc.poses()[64].translation.vector - truth[64].translation.vector).norm()
+    };
+    let report = lc.report();
+    assert_eq!(report.accepted, 1, "{report:?}");
+    assert!(report.loops[0].query < 64);
+    let before = last_error(&lc);
+    let rec = lc.finish().unwrap().expect("the last keyframe is verified");
+    assert!(rec.accepted && rec.query == 64, "{rec:?}");
+    let after = last_error(&lc);
+    println!("last keyframe error {before:.3} m -> {after:.4} m");
+    // The graph spreads the loop over the chain (loop and odometry edges of 1 cm): 0.20 ->
+    // 0.03 m when this was written.
+    assert!(before > 0.1, "{before}");
+    assert!(after < 0.2 * before, "{after} (before {before})");
+    // Already queried: a second call does nothing.
+    assert!(lc.finish().unwrap().is_none());
+}

@@ -451,11 +451,11 @@ impl SlidingWindow {
             report.rounds += 1;
         }
         self.newest = None;
-        if let Some(p) = &last {
-            if let Some((prior, bias_sigma)) = self.newest_marginal(p)? {
-                self.newest = Some(prior);
-                report.bias_sigma = Some(bias_sigma);
-            }
+        if let Some(p) = &last
+            && let Some((prior, bias_sigma)) = self.newest_marginal(p)?
+        {
+            self.newest = Some(prior);
+            report.bias_sigma = Some(bias_sigma);
         }
         report.gravity_tilt_deg = self.gravity.angle(&self.gravity_initial).to_degrees();
         Ok((report, last))

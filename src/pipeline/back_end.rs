@@ -59,6 +59,14 @@ impl BackEnd {
             self.close_loops(&job, rig);
             self.timings.loops_s += clock.lap();
         }
+        let mut clock = Stopwatch::start();
+        if let Some(lc) = self.loops.as_mut()
+            && let Err(e) = lc.finish()
+        {
+            self.reporter
+                .warn("loop_closure", None, None, format!("final loop query: {e}"));
+        }
+        self.timings.loops_s += clock.lap();
         Ok(self)
     }
 
