@@ -76,21 +76,33 @@ pub struct Candidate {
 
 /// The closest old-enough keyframe within the search radius of keyframe `query`.
 pub fn find_candidate(graph: &PoseGraph, query: usize, p: &LoopParams) -> Option<Candidate> {
-    let q = graph.nodes.get(query)?;
-    let qpos = q.estimate.translation.vector;
     let mut best: Option<Candidate> = None;
-    for (k, n) in graph.nodes.iter().enumerate().take(query) {
-        let old = q.stamp.secs_since(n.stamp) >= p.min_time_gap_s
-            && q.travel_m - n.travel_m >= p.min_travel_m;
-        let d = (n.estimate.translation.vector - qpos).norm();
-        if old && d <= p.search_radius_m && best.is_none_or(|b| d < b.distance_m) {
-            best = Some(Candidate {
-                index: k,
-                distance_m: d,
-            });
+    for k in 0..query {
+        if let Some(c) = candidate_at(graph, query, k, p)
+            && best.is_none_or(|b| c.distance_m < b.distance_m)
+        {
+            best = Some(c);
         }
     }
     best
+}
+
+/// Keyframe `k` as a candidate for `query`: at least `min_time_gap_s` older, `min_travel_m`
+/// of trajectory away and within `search_radius_m` (graph estimates).
+pub fn candidate_at(
+    graph: &PoseGraph,
+    query: usize,
+    k: usize,
+    p: &LoopParams,
+) -> Option<Candidate> {
+    let (q, n) = (graph.nodes.get(query)?, graph.nodes.get(k)?);
+    let old = q.stamp.secs_since(n.stamp) >= p.min_time_gap_s
+        && q.travel_m - n.travel_m >= p.min_travel_m;
+    let d = (n.estimate.translation.vector - q.estimate.translation.vector).norm();
+    (k < query && old && d <= p.search_radius_m).then_some(Candidate {
+        index: k,
+        distance_m: d,
+    })
 }
 
 /// The candidate's neighbours (not newer than `newest`) in the candidate's body frame,

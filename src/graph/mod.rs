@@ -286,33 +286,52 @@ impl LoopClosure {
     }
 
     /// The end of the recording: the newest keyframe is verified even while a cooldown holds
-    /// (the last keyframes after an accepted loop would otherwise never be queried, and where a
-    /// recording returns to its start the drift of its final stretch stays uncorrected). No-op
-    /// when that keyframe was already queried or has no candidate.
-    pub fn finish(&mut self) -> Result<Option<LoopRecord>> {
+    /// (the last keyframes after an accepted loop would otherwise never be queried), and, when
+    /// the recording has come back to where it started (keyframe 0 is a candidate), also
+    /// against its start: the closest candidate is often a later pass over the same place,
+    /// whose own loops chain centimetres of error back to the start. Returns the records of the
+    /// candidates verified here.
+    pub fn finish(&mut self) -> Result<Vec<LoopRecord>> {
         let Some(k) = self.graph.len().checked_sub(1) else {
-            return Ok(None);
+            return Ok(Vec::new());
+        };
+        let verified = |c: usize| {
+            self.report
+                .loops
+                .iter()
+                .any(|r| r.query == k && r.candidate == c)
         };
         let queried = self.report.loops.last().is_some_and(|r| r.query == k);
-        if queried || k >= self.next_query {
+        let mut candidates = Vec::new();
+        if !queried && k < self.next_query {
             // `k >= next_query`: it was offered without a cooldown and had no candidate.
-            return Ok(None);
+            candidates.extend(loops::find_candidate(&self.graph, k, &self.params));
         }
-        let (Some(c), Some(cloud)) = (
-            loops::find_candidate(&self.graph, k, &self.params),
-            self.clouds.cloud(k)?,
-        ) else {
-            return Ok(None);
+        if let Some(start) = loops::candidate_at(&self.graph, k, 0, &self.params)
+            && !verified(0)
+            && candidates.iter().all(|c| c.index != 0)
+        {
+            candidates.push(start);
+        }
+        let mut out = Vec::new();
+        if candidates.is_empty() {
+            return Ok(out);
+        }
+        let Some(cloud) = self.clouds.cloud(k)? else {
+            return Ok(out);
         };
-        let rec = loops::verify(&self.graph, &self.clouds, &cloud, k, &c, &self.params)?;
-        self.report.candidates += 1;
-        if rec.accepted {
-            self.close(&rec)?;
-        } else {
-            self.report.rejected += 1;
+        for c in candidates {
+            let rec = loops::verify(&self.graph, &self.clouds, &cloud, k, &c, &self.params)?;
+            self.report.candidates += 1;
+            if rec.accepted {
+                self.close(&rec)?;
+            } else {
+                self.report.rejected += 1;
+            }
+            self.report.loops.push(rec.clone());
+            out.push(rec);
         }
-        self.report.loops.push(rec.clone());
-        Ok(Some(rec))
+        Ok(out)
     }
 
     /// Adds the loop edge and re-optimizes.

@@ -237,7 +237,10 @@ fn finish_verifies_the_last_keyframe_inside_a_cooldown() {
     assert_eq!(report.accepted, 1, "{report:?}");
     assert!(report.loops[0].query < 64);
     let before = last_error(&lc);
-    let rec = lc.finish().unwrap().expect("the last keyframe is verified");
+    let recs = lc.finish().unwrap();
+    // The closest candidate (the start, here) only: keyframe 0 is not verified twice.
+    assert_eq!(recs.len(), 1, "{recs:?}");
+    let rec = &recs[0];
     assert!(rec.accepted && rec.query == 64, "{rec:?}");
     let after = last_error(&lc);
     println!("last keyframe error {before:.3} m -> {after:.4} m");
@@ -246,5 +249,42 @@ fn finish_verifies_the_last_keyframe_inside_a_cooldown() {
     assert!(before > 0.1, "{before}");
     assert!(after < 0.2 * before, "{after} (before {before})");
     // Already queried: a second call does nothing.
-    assert!(lc.finish().unwrap().is_none());
+    assert!(lc.finish().unwrap().is_empty());
+}
+
+#[test]
+fn finish_also_closes_the_end_to_the_start() {
+    // Out and back twice; the last keyframe's closest candidate is the end of the first
+    // return (keyframe 64, corrected by the loops of that pass), `finish` also verifies the
+    // start (keyframe 0).
+    let world = room();
+    let along = |k: i32| {
+        let s = k % 64;
+        f64::from(s.min(32) - (s - 32).max(0))
+    };
+    let truth: Vec<Pose> = (0..=128)
+        .map(|k| pose(-8.0 + 0.5 * along(k), 0.0, 0.0))
+        .collect();
+    let params = LoopParams {
+        cooldown_keyframes: 100,
+        ..LoopParams::default()
+    };
+    let mut lc = LoopClosure::new(&params, &GraphParams::default());
+    for (k, t) in truth.iter().enumerate() {
+        let odometry = pose(0.0, 0.005 * k as f64, 0.0) * t;
+        let cloud = voxel::downsample(&body_cloud(&world, t), params.voxel_m);
+        lc.add_keyframe(Stamp::from_secs_f64(k as f64), &odometry, cloud)
+            .unwrap();
+    }
+    let recs = lc.finish().unwrap();
+    let candidates: Vec<usize> = recs.iter().map(|r| r.candidate).collect();
+    println!("final candidates {candidates:?}");
+    assert!(
+        recs.iter().all(|r| r.accepted && r.query == 128),
+        "{recs:?}"
+    );
+    assert_eq!(candidates.last(), Some(&0), "{candidates:?}");
+    assert_eq!(candidates.len(), 2, "{candidates:?}");
+    let err = (lc.poses()[128].translation.vector - truth[128].translation.vector).norm();
+    assert!(err < 0.05, "{err}");
 }

@@ -202,7 +202,18 @@ fn estimate(
             break;
         }
     }
+    if let Some(job) = pipeline.close_recording()? {
+        // A back end that stopped reports its own error.
+        let _ = keyframes.send(job);
+    }
     Ok(())
+}
+
+/// The newest sweep when it was not a keyframe (kept until the next one arrives).
+struct PendingSweep {
+    sweep: Sweep,
+    frame: MergedFrame,
+    correction: Option<MotionTable>,
 }
 
 /// The stateful per-sweep part of a run.
@@ -219,6 +230,8 @@ struct Pipeline<'a> {
     trajectory: Vec<(Stamp, Pose)>,
     frames: Vec<FrameReport>,
     timings: StageTimings,
+    /// The last sweep if it was not a keyframe: the end of the recording makes it one.
+    pending: Option<PendingSweep>,
 }
 
 impl<'a> Pipeline<'a> {
@@ -237,6 +250,7 @@ impl<'a> Pipeline<'a> {
             trajectory: Vec::new(),
             frames: Vec::new(),
             timings: StageTimings::default(),
+            pending: None,
             rig,
         }
     }
@@ -268,10 +282,49 @@ impl<'a> Pipeline<'a> {
         self.timings.mapping_s += clock.lap();
         self.record(&sweep, &features, &frame, &estimate, keyframe, reporter);
         self.record_state(window);
-        Ok(keyframe.then_some(KeyframeJob {
+        if !keyframe {
+            self.pending = Some(PendingSweep {
+                sweep,
+                frame,
+                correction,
+            });
+            return Ok(None);
+        }
+        self.pending = None;
+        Ok(Some(KeyframeJob {
             sweep,
             correction,
             world_from_body: estimate.world_from_body,
+        }))
+    }
+
+    /// The end of the recording is a keyframe, like its start: the last sweep, when it was
+    /// not one (and was matched), is refined in the sliding window (window mode) and goes to
+    /// the back end, so that the final loop query (`LoopClosure::finish`) ties the end of the
+    /// trajectory to the start instead of leaving it attached to an earlier keyframe by
+    /// odometry.
+    fn close_recording(&mut self) -> Result<Option<KeyframeJob>> {
+        let Some(last) = self.pending.take() else {
+            return Ok(None);
+        };
+        let matched = self.frames.last().is_some_and(|f| !f.lost && !f.keyframe);
+        let Some(&(_, mut world_from_body)) = self.trajectory.last().filter(|_| matched) else {
+            return Ok(None);
+        };
+        let window = self.refine_keyframe(&last.sweep, &last.frame, &mut world_from_body)?;
+        if let Some(t) = self.trajectory.last_mut() {
+            t.1 = world_from_body;
+        }
+        if let Some(f) = self.frames.last_mut() {
+            f.keyframe = true;
+        }
+        if window.is_some() {
+            self.record_state(window);
+        }
+        Ok(Some(KeyframeJob {
+            sweep: last.sweep,
+            correction: last.correction,
+            world_from_body,
         }))
     }
 
@@ -331,7 +384,7 @@ impl<'a> Pipeline<'a> {
             .is_some();
         let mut window = None;
         if keyframe {
-            window = self.refine_keyframe(sweep, frame, est)?;
+            window = self.refine_keyframe(sweep, frame, &mut est.world_from_body)?;
             self.local_map.insert(&est.world_from_body, frame);
         }
         Ok((keyframe, window))
@@ -384,7 +437,7 @@ impl<'a> Pipeline<'a> {
         &mut self,
         sweep: &Sweep,
         frame: &MergedFrame,
-        est: &mut ScanToMapResult,
+        world_from_body: &mut Pose,
     ) -> Result<Option<WindowReport>> {
         let (Some(window), Some((t, initial))) = (self.window.as_mut(), self.motion.state()) else {
             return Ok(None);
@@ -400,7 +453,7 @@ impl<'a> Pipeline<'a> {
         if let Some((t, state)) = window.latest() {
             self.motion.set_state(t, state);
             self.motion.set_gravity(window.gravity());
-            est.world_from_body = state.world_from_body;
+            *world_from_body = state.world_from_body;
             let keep_from = self.imu_since_keyframe.partition_point(|m| m.t < t);
             self.imu_since_keyframe.drain(..keep_from.saturating_sub(1));
         }
