@@ -107,6 +107,12 @@ impl Config {
                 self.window.first_accel_bias_sigma_m_s2,
             ),
         ];
+        let bearing = self.window.lidar_bearing_sigma_rad;
+        if !(bearing.is_finite() && bearing >= 0.0) {
+            return Err(Error::Config(format!(
+                "window.lidar_bearing_sigma_rad = {bearing} must be zero or positive"
+            )));
+        }
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::Config(format!(

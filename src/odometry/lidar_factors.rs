@@ -13,6 +13,17 @@
 //! multiple of the frame's median distance (scan-to-map's adaptive gate), re-evaluated at every
 //! correspondence search.
 //!
+//! Noise per point ([`LidarNoise`]): `sigma^2 = sigma_m^2 + (bearing_sigma_rad * r)^2 * g`, with
+//! `r` the point's range from the body origin (the sensors sit a few centimetres from it) and
+//! `g` the share of a bearing error that lies along the residual: `1 - (b . n)^2` for a plane
+//! (`b` the beam, `n` the normal; zero for a wall seen head-on, one at grazing incidence) and
+//! `(1 + (b . d)^2) / 2` per row for a line along `d`. An attitude error of the pose a map point
+//! was inserted with moves it across the beam by `r` times that error, so far points on surfaces
+//! seen at grazing incidence (the floor ahead of a forward-looking solid-state LiDAR) know less
+//! about the pose than their range noise says; without this term they turn a small pitch error
+//! into a height drift (docs/estimator.md). The weights are fixed when the factor is built, at
+//! the estimate of the correspondence search, like the matches themselves.
+//!
 //! Residuals, with `p_w = R p_b + t` and the perturbation `R Exp(dθ)`, `t + R dt`
 //! (`d p_w / d [dθ, dt] = [-R hat(p_b), R]`):
 //! - plane (eq. 12, centroid/normal form): `r = (n . (p_w - c)) / sigma`, one row;
@@ -52,6 +63,21 @@ impl Correspondence {
         match self {
             Correspondence::Plane { .. } => 1,
             Correspondence::Line { .. } => 3,
+        }
+    }
+
+    /// Share of a bearing (attitude) error of variance 1 per axis across the beam that lies
+    /// along one residual row (module docs), at `world_from_body`.
+    fn bearing_gain(&self, world_from_body: &Pose) -> f64 {
+        let pb = self.point_body();
+        let r = pb.norm();
+        if r <= 0.0 {
+            return 0.0;
+        }
+        let beam = world_from_body.rotation * (pb / r);
+        match self {
+            Correspondence::Plane { normal, .. } => 1.0 - beam.dot(normal).powi(2),
+            Correspondence::Line { direction, .. } => 0.5 * (1.0 + beam.dot(direction).powi(2)),
         }
     }
 
@@ -186,31 +212,58 @@ pub fn gate_correspondences(
         .collect()
 }
 
+/// Noise model of one point residual (module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LidarNoise {
+    /// Standard deviation of a residual at zero range (m).
+    pub sigma_m: f64,
+    /// Attitude uncertainty that grows with range across the beam (rad); 0 for a constant sigma.
+    pub bearing_sigma_rad: f64,
+}
+
+impl LidarNoise {
+    fn inv_sigma(&self, m: &Correspondence, world_from_body: &Pose) -> f64 {
+        let across_m = self.bearing_sigma_rad * m.point_body().norm();
+        let var = self.sigma_m.powi(2) + across_m.powi(2) * m.bearing_gain(world_from_body);
+        1.0 / var.sqrt()
+    }
+}
+
 /// All LiDAR residuals of one keyframe pose (see module docs).
 #[derive(Clone, Debug)]
 pub struct KeyframeLidarFactor {
     keys: [VarId; 1],
     matches: Vec<Correspondence>,
-    /// `1 / sigma` of a point residual (m^-1).
-    inv_sigma: f64,
+    /// `1 / sigma` of each match's residual rows (m^-1).
+    inv_sigma: Vec<f64>,
     loss: Loss,
     rows: usize,
 }
 
 impl KeyframeLidarFactor {
-    /// `None` without correspondences or with a non-positive `sigma_m`.
+    /// `None` without correspondences, with a non-positive `noise.sigma_m` or a negative
+    /// `noise.bearing_sigma_rad`. The per-point weights are evaluated at `world_from_body`.
     pub fn new(
         pose: VarId,
         matches: Vec<Correspondence>,
-        sigma_m: f64,
+        noise: LidarNoise,
+        world_from_body: &Pose,
         loss: Loss,
     ) -> Option<KeyframeLidarFactor> {
-        let ok = !matches.is_empty() && sigma_m.is_finite() && sigma_m > 0.0;
+        let ok = !matches.is_empty()
+            && noise.sigma_m.is_finite()
+            && noise.sigma_m > 0.0
+            && noise.bearing_sigma_rad.is_finite()
+            && noise.bearing_sigma_rad >= 0.0;
         let rows = matches.iter().map(Correspondence::rows).sum();
+        let inv_sigma = matches
+            .iter()
+            .map(|m| noise.inv_sigma(m, world_from_body))
+            .collect();
         ok.then_some(KeyframeLidarFactor {
             keys: [pose],
             matches,
-            inv_sigma: 1.0 / sigma_m,
+            inv_sigma,
             loss,
             rows,
         })
@@ -227,16 +280,16 @@ impl KeyframeLidarFactor {
         let mut r = DVector::zeros(self.rows);
         let mut j = DMatrix::zeros(if jac { self.rows } else { 0 }, 6);
         let mut row = 0;
-        for m in &self.matches {
+        for (m, &inv_sigma) in self.matches.iter().zip(&self.inv_sigma) {
             let pb = m.point_body();
             let p_w = rot * pb + pose.translation.vector;
             let (proj, res) = m.project(&p_w);
-            let res = res * self.inv_sigma;
+            let res = res * inv_sigma;
             let k = f(res.norm_squared());
             r.rows_mut(row, res.len()).copy_from(&(&res * k));
             if jac {
                 let d_rot = -(rot * hat(pb));
-                let scale = self.inv_sigma * k;
+                let scale = inv_sigma * k;
                 let jr = &proj * DMatrix::from_column_slice(3, 3, d_rot.as_slice()) * scale;
                 let jt = &proj * DMatrix::from_column_slice(3, 3, rot.as_slice()) * scale;
                 j.view_mut((row, 0), (res.len(), 3)).copy_from(&jr);
@@ -302,7 +355,70 @@ mod tests {
                 direction: Vector3::new(0.1, 0.3, 1.0).normalize(),
             },
         ];
-        KeyframeLidarFactor::new(VarId(0), matches, 0.05, Loss::Huber { delta }).unwrap()
+        let noise = LidarNoise {
+            sigma_m: 0.05,
+            bearing_sigma_rad: 0.002,
+        };
+        let at = Pose::identity();
+        KeyframeLidarFactor::new(VarId(0), matches, noise, &at, Loss::Huber { delta }).unwrap()
+    }
+
+    /// The range term: a wall seen head-on keeps the range sigma at any distance, the floor
+    /// at grazing incidence 10 m away gets `sqrt(sigma^2 + (10 m * bearing)^2)`, and a zero
+    /// bearing sigma is the constant model.
+    #[test]
+    fn noise_grows_with_range_across_the_beam_only() {
+        let noise = LidarNoise {
+            sigma_m: 0.02,
+            bearing_sigma_rad: 0.002,
+        };
+        let at = Pose::identity();
+        let head_on = Correspondence::Plane {
+            point_body: Vector3::new(10.0, 0.0, 0.0),
+            centroid: Vector3::new(10.0, 0.0, 0.0),
+            normal: Vector3::x(),
+        };
+        let grazing = Correspondence::Plane {
+            point_body: Vector3::new(10.0, 0.0, 0.0),
+            centroid: Vector3::new(10.0, 0.0, 0.0),
+            normal: Vector3::z(),
+        };
+        assert!((1.0 / noise.inv_sigma(&head_on, &at) - 0.02).abs() < 1e-12);
+        let expect = (0.02f64.powi(2) + 0.02f64.powi(2)).sqrt();
+        assert!((1.0 / noise.inv_sigma(&grazing, &at) - expect).abs() < 1e-12);
+        // The weights follow the pose: yawed by 90 degrees the head-on wall is grazing.
+        let yawed = Pose::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        );
+        assert!((1.0 / noise.inv_sigma(&head_on, &yawed) - expect).abs() < 1e-12);
+        // A line along the beam: both residual rows are across it (gain 1); across the beam,
+        // one of the two (gain 1/2).
+        let along = Correspondence::Line {
+            point_body: Vector3::new(10.0, 0.0, 0.0),
+            point: Vector3::zeros(),
+            direction: Vector3::x(),
+        };
+        assert!((1.0 / noise.inv_sigma(&along, &at) - expect).abs() < 1e-12);
+        let constant = LidarNoise {
+            bearing_sigma_rad: 0.0,
+            ..noise
+        };
+        assert_eq!(1.0 / constant.inv_sigma(&grazing, &at), 0.02);
+        let neg = LidarNoise {
+            bearing_sigma_rad: -1.0,
+            ..noise
+        };
+        assert!(
+            KeyframeLidarFactor::new(
+                VarId(0),
+                vec![head_on],
+                neg,
+                &at,
+                Loss::Huber { delta: 3.0 }
+            )
+            .is_none()
+        );
     }
 
     fn pose() -> Value {

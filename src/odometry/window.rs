@@ -31,7 +31,9 @@
 //! deficient along that direction; the IMU factors and the prior carry it, so the solve stays
 //! well posed (no remapping needed here, unlike the single-pose solve).
 
-use super::lidar_factors::{KeyframeLidarFactor, find_correspondences, gate_correspondences};
+use super::lidar_factors::{
+    KeyframeLidarFactor, LidarNoise, find_correspondences, gate_correspondences,
+};
 use super::local_map::{LocalMap, LocalMapParams};
 use crate::calib::ImuNoise;
 use crate::error::{Error, Result};
@@ -98,8 +100,12 @@ pub struct WindowParams {
     pub lm_iterations: usize,
     /// Correspondence search distance (m); the keyframe estimate is already scan-to-map refined.
     pub max_corr_dist_m: f64,
-    /// Standard deviation of one point-to-plane / point-to-line residual (m).
+    /// Standard deviation of one point-to-plane / point-to-line residual (m), at zero range.
     pub lidar_sigma_m: f64,
+    /// Attitude uncertainty that adds `lidar_bearing_sigma_rad x range` across the beam to a
+    /// point's sigma, in the share that lies along its residual (`lidar_factors::LidarNoise`):
+    /// far points at grazing incidence weigh less. 0 gives the constant `lidar_sigma_m`.
+    pub lidar_bearing_sigma_rad: f64,
     /// Huber threshold on the whitened LiDAR residual (in sigmas).
     pub lidar_huber_sigmas: f64,
     /// Outlier gate on the correspondences of each LiDAR factor, as in scan-to-map: matches
@@ -137,6 +143,7 @@ impl Default for WindowParams {
             lm_iterations: 4,
             max_corr_dist_m: 1.0,
             lidar_sigma_m: 0.02,
+            lidar_bearing_sigma_rad: 0.0,
             lidar_huber_sigmas: 3.0,
             lidar_gate_sigmas: 3.0,
             lidar_gate_min_m: 0.01,
@@ -611,7 +618,11 @@ impl SlidingWindow {
         let total = found.len();
         let m = gate_correspondences(found, pose, w.lidar_gate_sigmas, w.lidar_gate_min_m);
         let n = m.len();
-        if let Some(f) = KeyframeLidarFactor::new(pose_id(seq), m, w.lidar_sigma_m, loss) {
+        let noise = LidarNoise {
+            sigma_m: w.lidar_sigma_m,
+            bearing_sigma_rad: w.lidar_bearing_sigma_rad,
+        };
+        if let Some(f) = KeyframeLidarFactor::new(pose_id(seq), m, noise, pose, loss) {
             p.add_factor(Box::new(f), None)?;
         }
         Ok((n, total - n))
