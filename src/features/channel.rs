@@ -27,6 +27,12 @@ pub(crate) struct ChannelConfig {
     pub sectors: usize,
     pub max_edges_per_sector: usize,
     pub max_planes_per_sector: usize,
+    /// Place line edges at the intersection of their arms ([`corner_point`]).
+    pub refine_lines: bool,
+    /// Place breaks half a spacing beyond the last near sample ([`break_point`]).
+    pub refine_breaks: bool,
+    /// Breaks are edge features (else they only bound the segments).
+    pub use_breaks: bool,
 }
 
 /// A valid point of a channel: position in the sensor frame, range, index in the input.
@@ -52,6 +58,9 @@ pub(crate) struct PointEval {
     pub plane_score: Option<f64>,
     /// Neighbours used on each side (adapted to the point spacing).
     pub half: usize,
+    /// The edge's position between the samples, if it was refined (see [`corner_point`] and
+    /// [`break_point`]); the sample itself otherwise.
+    pub refined: Option<Vector3<f64>>,
 }
 
 /// A run is straight if its RMS deviation from a line (sqrt of `l2`) stays within this many
@@ -61,11 +70,16 @@ const STRAIGHT_SIGMAS: f64 = 1.5;
 /// arms of length `a` has `l2 = a^2 / 24`: with sigma = 3 cm, arms of 0.4 m clear 2 sigma.
 const BENT_SIGMAS: f64 = 2.0;
 
+/// Power-iteration steps of [`Prefix::principal_line`]: the chord starts within a few degrees
+/// of the principal direction and each step shrinks the error by `l2 / l1 < arm_max_ratio`.
+const POWER_STEPS: usize = 4;
+
 /// Running sums for O(1) window scatter matrices (one record per prefix: the coordinate sums
 /// and the six distinct second moments, relative to the first point so they stay well
 /// conditioned), and the channel's points for chord directions.
 struct Prefix<'a> {
     sums: Vec<[f64; 9]>,
+    origin: Vector3<f64>,
     pts: &'a [ChannelPt],
 }
 
@@ -85,7 +99,26 @@ impl<'a> Prefix<'a> {
             }
             sums.push(acc);
         }
-        Prefix { sums, pts }
+        Prefix { sums, origin, pts }
+    }
+
+    /// The centroid of points `lo..=hi`.
+    fn centroid(&self, lo: usize, hi: usize) -> Option<Vector3<f64>> {
+        let n = (hi + 1).checked_sub(lo)? as f64;
+        let (a, b) = (self.sums.get(hi + 1)?, self.sums.get(lo)?);
+        Some(self.origin + Vector3::new(a[0] - b[0], a[1] - b[1], a[2] - b[2]) / n)
+    }
+
+    /// The least-squares line through points `lo..=hi`: centroid and principal direction
+    /// (power iteration from the chord, which converges in a few steps on a straight run
+    /// where `l2 / l1` is below a percent). `None` if degenerate.
+    fn principal_line(&self, lo: usize, hi: usize) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let w = self.window(lo, hi)?;
+        let mut dir = w.dir;
+        for _ in 0..POWER_STEPS {
+            dir = (w.scatter * dir).try_normalize(1e-300)?;
+        }
+        Some((self.centroid(lo, hi)?, dir))
     }
 
     /// The scatter matrix of points `lo..=hi` and the chord direction from the first to the
@@ -277,8 +310,33 @@ fn mark_jumps(
             && let Some(e) = ev.get_mut(near)
         {
             e.label = Some(FeatureLabel::Break);
+            if cfg.refine_breaks {
+                e.refined = break_point(pts, prefix, arm, near);
+            }
         }
     }
+}
+
+/// Where the near surface of a depth jump ends: half a spacing beyond its last sample, along
+/// its arm (the surface ends somewhere between that sample and the next, which already hit
+/// the far side; the spacing, and so the sample's offset, grows with range).
+fn break_point(
+    pts: &[ChannelPt],
+    prefix: &Prefix,
+    (lo, hi): (usize, usize),
+    near: usize,
+) -> Option<Vector3<f64>> {
+    let at = pts.get(near)?.p;
+    let (_, dir) = prefix.principal_line(lo, hi)?;
+    let inner = if near == hi {
+        pts.get(lo)?
+    } else {
+        pts.get(hi)?
+    };
+    let outward = at - inner.p;
+    let spacing = outward.norm() / (hi - lo).max(1) as f64;
+    let sign = if dir.dot(&outward) >= 0.0 { 1.0 } else { -1.0 };
+    Some(at + dir * (sign * 0.5 * spacing))
 }
 
 /// Marks `margin` points of the far segment starting at `far`, going away from the jump.
@@ -377,9 +435,48 @@ fn scatter_test(
     let bent = !fit.is_straight(cfg.edge_min_ratio, BENT_SIGMAS * cfg.noise_m);
     if bent && is_corner(pts, prefix, left, right, i, cfg) {
         e.label = Some(FeatureLabel::Line);
+        if cfg.refine_lines {
+            e.refined = corner_point(pts, prefix, left, right, i);
+        }
     } else if fit.is_straight(cfg.plane_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m) {
         e.plane_score = Some(e.bend);
     }
+}
+
+/// The corner a line edge marks, between the samples: the point nearest to both arms' lines
+/// (each fitted without the samples next to the corner, which may lie on either face). The
+/// sharpest sample is up to a spacing off the corner, on one face or the other, and the spacing
+/// grows with range, so the raw samples of one corner seen from far and from near disagree by a
+/// range-dependent amount that a forward-looking sensor turns into drift. `None` (keep the
+/// sample) if the lines miss each other or the corner lands more than two spacings away.
+fn corner_point(
+    pts: &[ChannelPt],
+    prefix: &Prefix,
+    left: (usize, usize),
+    right: (usize, usize),
+    i: usize,
+) -> Option<Vector3<f64>> {
+    let at = pts.get(i)?.p;
+    let (lo, hi) = (left.0, right.1);
+    let (l_lo, l_hi) = (lo, i.checked_sub(1)?);
+    let (r_lo, r_hi) = (i + 1, hi);
+    if l_hi < l_lo + 2 || r_hi < r_lo + 2 {
+        return None;
+    }
+    let (pl, dl) = prefix.principal_line(l_lo, l_hi)?;
+    let (pr, dr) = prefix.principal_line(r_lo, r_hi)?;
+    let b = dl.dot(&dr);
+    let denom = 1.0 - b * b;
+    if denom < 0.1 {
+        return None;
+    }
+    let w = pl - pr;
+    let (d, e) = (dl.dot(&w), dr.dot(&w));
+    let s = (b * e - d) / denom;
+    let t = (e - b * d) / denom;
+    let corner = 0.5 * ((pl + dl * s) + (pr + dr * t));
+    let spacing = (pts.get(hi)?.p - pts.get(lo)?.p).norm() / (hi - lo) as f64;
+    ((corner - at).norm() <= 2.0 * spacing).then_some(corner)
 }
 
 fn is_corner(
@@ -458,10 +555,12 @@ fn select_sector(
         .iter()
         .enumerate()
         .filter_map(|(j, p)| {
-            p.label.map(|l| {
-                let rank = u8::from(l != FeatureLabel::Break);
-                (rank, -p.bend, lo + j, l)
-            })
+            p.label
+                .filter(|&l| cfg.use_breaks || l != FeatureLabel::Break)
+                .map(|l| {
+                    let rank = u8::from(l != FeatureLabel::Break);
+                    (rank, -p.bend, lo + j, l)
+                })
         })
         .collect();
     keep_best(&mut e, cfg.max_edges_per_sector, |a, b| {

@@ -100,6 +100,11 @@ pub struct FeatureSet {
     pub stats: FeatureStats,
 }
 
+/// Sub-sample edge placement for both LiDAR kinds (`refine_edges`).
+const DEFAULT_REFINE_EDGES: bool = false;
+/// Breaks as edge features for both LiDAR kinds (`use_breaks`).
+const DEFAULT_USE_BREAKS: bool = true;
+
 /// `[features]`: one table per LiDAR kind.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -141,6 +146,13 @@ pub struct SpinningParams {
     pub sectors: usize,
     pub max_edges_per_sector: usize,
     pub max_planes_per_sector: usize,
+    /// Place edges between the samples: a line edge where its two arms' lines meet, a break
+    /// half a spacing beyond the near surface's last sample. The raw samples lie up to a point
+    /// spacing off the edge, an offset that grows with range (see `docs/estimator.md`).
+    pub refine_edges: bool,
+    /// Breaks (the near side of depth jumps) are edge features. Off, they still split the
+    /// channel into segments; only line edges are kept.
+    pub use_breaks: bool,
 }
 
 impl Default for SpinningParams {
@@ -164,6 +176,8 @@ impl Default for SpinningParams {
             sectors: 6,
             max_edges_per_sector: 20,
             max_planes_per_sector: 200,
+            refine_edges: DEFAULT_REFINE_EDGES,
+            use_breaks: DEFAULT_USE_BREAKS,
         }
     }
 }
@@ -190,6 +204,10 @@ pub struct SolidStateParams {
     pub sectors: usize,
     pub max_edges_per_sector: usize,
     pub max_planes_per_sector: usize,
+    /// As for spinning LiDARs.
+    pub refine_edges: bool,
+    /// As for spinning LiDARs.
+    pub use_breaks: bool,
     /// Cell size (m) of the sweep-wide 3D neighbourhood (`features::moments`) within 20 m
     /// range, doubling per range doubling beyond: planes are tested over a 2x2x2 block of
     /// cells, corners over a block centred on the point.
@@ -223,6 +241,8 @@ impl Default for SolidStateParams {
             sectors: 40,
             max_edges_per_sector: 10,
             max_planes_per_sector: 20,
+            refine_edges: DEFAULT_REFINE_EDGES,
+            use_breaks: DEFAULT_USE_BREAKS,
             cell_m: 0.25,
             min_cell_points: 8,
             plane_ratio: 0.05,
@@ -252,6 +272,9 @@ impl SpinningParams {
             sectors: self.sectors.max(1),
             max_edges_per_sector: self.max_edges_per_sector,
             max_planes_per_sector: self.max_planes_per_sector,
+            refine_lines: self.refine_edges,
+            refine_breaks: self.refine_edges,
+            use_breaks: self.use_breaks,
         }
     }
 }
@@ -278,6 +301,9 @@ impl SolidStateParams {
             sectors: self.sectors.max(1),
             max_edges_per_sector: self.max_edges_per_sector,
             max_planes_per_sector: self.max_planes_per_sector,
+            refine_lines: self.refine_edges,
+            refine_breaks: self.refine_edges,
+            use_breaks: self.use_breaks,
         }
     }
 }
@@ -452,7 +478,7 @@ fn assemble(
         set.stats.grazing_points += ev.iter().filter(|e| e.grazing).count();
         set.stats.occluded_points += ev.iter().filter(|e| e.occluded).count();
         let (edges, planes) = channel::select(ev, cfg);
-        let make = |i: usize, label| feature_point(sensor, *ring, points, pts, i, label);
+        let make = |i: usize, label| feature_point(sensor, *ring, points, pts, ev, i, label);
         set.edges
             .extend(edges.into_iter().filter_map(|(i, l)| make(i, l)));
         set.planes.extend(
@@ -475,13 +501,15 @@ fn feature_point(
     ring: u16,
     points: &[LidarPoint],
     pts: &[ChannelPt],
+    ev: &[PointEval],
     i: usize,
     label: FeatureLabel,
 ) -> Option<FeaturePoint> {
     let c = pts.get(i)?;
     let lp = points.get(c.src)?;
+    let e = ev.get(i)?;
     Some(FeaturePoint {
-        xyz: c.p,
+        xyz: e.refined.unwrap_or(c.p),
         t: lp.t,
         intensity: lp.intensity,
         sensor,

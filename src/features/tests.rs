@@ -384,3 +384,126 @@ fn extraction_is_deterministic_across_thread_counts() {
     let b = two.install(|| spinning(&pts));
     assert_eq!(a, b);
 }
+
+fn with_refinement(refine: bool) -> FeatureParams {
+    let mut params = FeatureParams::default();
+    params.spinning.refine_edges = refine;
+    params.solid_state.refine_edges = refine;
+    params
+}
+
+#[test]
+fn refined_line_edges_sit_on_the_corner_between_coarse_samples() {
+    // 1-degree steps: about 10 cm between samples on the corner at 5.7 m, so the sharpest
+    // sample is up to 5 cm off the corner; the arms' intersection is not
+    let scene = corner_scene();
+    let (mut raw_worst, mut refined_worst) = (0.0f64, 0.0f64);
+    for phase in 0..10 {
+        let az0 = 10.0 + 0.1 * phase as f64;
+        let pts = ring_scan(&scene, &[-2.0, 0.0, 2.0], (az0, 80.0, 1.0), 0.0);
+        for (refine, worst) in [(false, &mut raw_worst), (true, &mut refined_worst)] {
+            let f = extract_features(
+                SensorId(1),
+                LidarKind::Spinning,
+                &pts,
+                &with_refinement(refine),
+            );
+            let lines: Vec<_> = f
+                .edges
+                .iter()
+                .filter(|e| e.label == FeatureLabel::Line)
+                .collect();
+            assert_eq!(lines.len(), 3, "phase {phase}, refine {refine}: {lines:?}");
+            for e in lines {
+                *worst = worst.max(dist_to_corner_line(&e.xyz));
+            }
+        }
+    }
+    assert!(raw_worst > 0.03, "raw samples {raw_worst} m off the corner");
+    assert!(
+        refined_worst < 0.001,
+        "refined edges {refined_worst} m off the corner (raw {raw_worst} m)"
+    );
+}
+
+#[test]
+fn refined_breaks_halve_the_offset_from_the_occluding_edge() {
+    // a board x = 3, |y| <= 1 in front of a wall x = 8, 1-degree steps (5.5 cm at the board's
+    // ends): the last sample on the board is 0 to 1 spacing inside its end, half a spacing on
+    // average; the refined break is a quarter spacing off on average, and never a full one
+    let scene = vec![
+        Patch::new([3.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], 1.0, 1.0),
+        Patch::new([8.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], 10.0, 2.0),
+    ];
+    let spacing = 3.162 * 1f64.to_radians();
+    let (mut raw, mut refined, mut refined_worst, mut n) = (0.0, 0.0, 0.0f64, 0);
+    for phase in 0..20 {
+        let az0 = -45.0 + 0.05 * phase as f64;
+        let pts = ring_scan(&scene, &[0.0], (az0, 45.0, 1.0), 0.0);
+        for refine in [false, true] {
+            let f = extract_features(
+                SensorId(1),
+                LidarKind::Spinning,
+                &pts,
+                &with_refinement(refine),
+            );
+            let breaks: Vec<_> = f
+                .edges
+                .iter()
+                .filter(|e| e.label == FeatureLabel::Break)
+                .collect();
+            assert_eq!(
+                breaks.len(),
+                2,
+                "phase {phase}, refine {refine}: {breaks:?}"
+            );
+            for b in breaks {
+                assert!(
+                    (b.xyz.x - 3.0).abs() < 1e-6,
+                    "break off the board: {:?}",
+                    b.xyz
+                );
+                let off = (b.xyz.y.abs() - 1.0).abs();
+                if refine {
+                    refined += off;
+                    refined_worst = refined_worst.max(off);
+                    n += 1;
+                } else {
+                    raw += off;
+                }
+            }
+        }
+    }
+    let (raw, refined) = (raw / n as f64, refined / n as f64);
+    assert!(
+        (raw - 0.5 * spacing).abs() < 0.15 * spacing,
+        "raw mean offset {raw} m"
+    );
+    assert!(
+        refined < 0.65 * raw && refined_worst < 0.6 * spacing,
+        "refined mean offset {refined} m (worst {refined_worst} m), raw {raw} m"
+    );
+}
+
+#[test]
+fn breaks_off_keeps_the_segments_and_drops_only_the_breaks() {
+    // a board in front of the wall x = 4 at 25 degrees azimuth, clear of the corner at 45
+    let mut scene = corner_scene();
+    scene.push(Patch::new(
+        [2.5, 1.17, 0.0],
+        [-0.423, 0.906, 0.0],
+        [0.0, 0.0, 1.0],
+        0.3,
+        1.0,
+    ));
+    let pts = ring_scan(&scene, &[0.0], (10.0, 80.0, 0.2), 0.0);
+    let on = spinning(&pts);
+    let mut params = FeatureParams::default();
+    params.spinning.use_breaks = false;
+    let off = extract_features(SensorId(1), LidarKind::Spinning, &pts, &params);
+    assert_eq!(on.stats.breaks, 2, "{:?}", on.edges);
+    assert_eq!(off.stats.breaks, 0);
+    assert_eq!(off.stats.lines, on.stats.lines);
+    assert!(on.stats.lines >= 1);
+    assert_eq!(off.planes, on.planes);
+}
