@@ -50,6 +50,7 @@ fn world_frame(edges: Vec<Vector3<f64>>, planes: Vec<Vector3<f64>>) -> MergedFra
         sensor: SensorId(0),
         channel: 0,
         label,
+        spread_m: 0.0,
     };
     MergedFrame {
         t_ref: Stamp(0),

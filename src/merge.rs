@@ -192,6 +192,7 @@ body_from_sensor = { translation = [0.0, 0.0, 0.5], rotation_xyzw = [0.0, 0.0, 0
             sensor: SensorId(sensor),
             channel: 0,
             label,
+            spread_m: 0.0,
         }
     }
 

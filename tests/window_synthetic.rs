@@ -132,6 +132,7 @@ fn frame(t: f64, world: &[Vector3<f64>], rng: &mut Rng) -> MergedFrame {
             sensor: SensorId(0),
             channel: 0,
             label: FeatureLabel::Plane,
+            spread_m: 0.0,
         })
         .collect();
     MergedFrame {

@@ -61,6 +61,10 @@ pub(crate) struct PointEval {
     /// The edge's position between the samples, if it was refined (see [`corner_point`] and
     /// [`break_point`]); the sample itself otherwise.
     pub refined: Option<Vector3<f64>>,
+    /// 1-sigma uncertainty of an edge's position along the channel from the sampling (m):
+    /// the edge is somewhere in a gap of one spacing `s` (`s / sqrt(12)` about its refined
+    /// position, `s / sqrt(3)` RMS about a raw break's sample); 0 for a refined line edge.
+    pub spread_m: f64,
 }
 
 /// A run is straight if its RMS deviation from a line (sqrt of `l2`) stays within this many
@@ -310,10 +314,23 @@ fn mark_jumps(
             && let Some(e) = ev.get_mut(near)
         {
             e.label = Some(FeatureLabel::Break);
+            let s = arm_spacing(pts, arm);
+            e.spread_m = s / 12f64.sqrt();
             if cfg.refine_breaks {
                 e.refined = break_point(pts, prefix, arm, near);
             }
+            if e.refined.is_none() {
+                e.spread_m = s / 3f64.sqrt();
+            }
         }
+    }
+}
+
+/// The mean spacing of points `lo..=hi` (m).
+fn arm_spacing(pts: &[ChannelPt], (lo, hi): (usize, usize)) -> f64 {
+    match (pts.get(lo), pts.get(hi)) {
+        (Some(a), Some(b)) if hi > lo => (b.p - a.p).norm() / (hi - lo) as f64,
+        _ => 0.0,
     }
 }
 
@@ -437,6 +454,9 @@ fn scatter_test(
         e.label = Some(FeatureLabel::Line);
         if cfg.refine_lines {
             e.refined = corner_point(pts, prefix, left, right, i);
+        }
+        if e.refined.is_none() {
+            e.spread_m = arm_spacing(pts, (left.0, right.1)) / 12f64.sqrt();
         }
     } else if fit.is_straight(cfg.plane_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m) {
         e.plane_score = Some(e.bend);

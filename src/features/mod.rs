@@ -74,6 +74,9 @@ pub struct FeaturePoint {
     /// Ring or line the point came from.
     pub channel: u16,
     pub label: FeatureLabel,
+    /// 1-sigma position uncertainty of an edge from the sampling along its channel (m; grows
+    /// with range): 0 for planes and refined line edges (`features::channel::PointEval`).
+    pub spread_m: f32,
 }
 
 /// Counts for diagnostics (`run.json`).
@@ -515,6 +518,11 @@ fn feature_point(
         sensor,
         channel: ring,
         label,
+        spread_m: if label == FeatureLabel::Plane {
+            0.0
+        } else {
+            e.spread_m as f32
+        },
     })
 }
 

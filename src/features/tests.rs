@@ -416,6 +416,13 @@ fn refined_line_edges_sit_on_the_corner_between_coarse_samples() {
             assert_eq!(lines.len(), 3, "phase {phase}, refine {refine}: {lines:?}");
             for e in lines {
                 *worst = worst.max(dist_to_corner_line(&e.xyz));
+                // raw: the spacing (about 0.1 m) / sqrt(12); refined: none
+                let spread = if refine { 0.0 } else { 0.1 / 12f64.sqrt() };
+                assert!(
+                    (f64::from(e.spread_m) - spread).abs() < 0.004,
+                    "refine {refine}: spread {} m",
+                    e.spread_m
+                );
             }
         }
     }
@@ -464,6 +471,14 @@ fn refined_breaks_halve_the_offset_from_the_occluding_edge() {
                     b.xyz
                 );
                 let off = (b.xyz.y.abs() - 1.0).abs();
+                // the edge is uniform over one spacing: s / sqrt(12) about the refined break,
+                // s / sqrt(3) RMS about the raw sample
+                let want = spacing / if refine { 12f64 } else { 3f64 }.sqrt();
+                assert!(
+                    (f64::from(b.spread_m) - want).abs() < 0.05 * want,
+                    "refine {refine}: spread {} m, want {want} m",
+                    b.spread_m
+                );
                 if refine {
                     refined += off;
                     refined_worst = refined_worst.max(off);

@@ -50,11 +50,13 @@ pub enum Correspondence {
         centroid: Vector3<f64>,
         normal: Vector3<f64>,
     },
-    /// Body point against the world line through `point` along unit `direction`.
+    /// Body point against the world line through `point` along unit `direction`;
+    /// `spread_m` is the edge point's own sampling uncertainty (`FeaturePoint::spread_m`).
     Line {
         point_body: Vector3<f64>,
         point: Vector3<f64>,
         direction: Vector3<f64>,
+        spread_m: f64,
     },
 }
 
@@ -149,6 +151,7 @@ pub fn find_correspondences(
                         point_body: f.xyz,
                         point: m.point,
                         direction: m.direction,
+                        spread_m: f64::from(f.spread_m),
                     })
                 })
                 .collect()
@@ -219,12 +222,20 @@ pub struct LidarNoise {
     pub sigma_m: f64,
     /// Attitude uncertainty that grows with range across the beam (rad); 0 for a constant sigma.
     pub bearing_sigma_rad: f64,
+    /// Add each edge point's sampling spread (`Correspondence::Line::spread_m`) to its variance.
+    pub edge_spread: bool,
 }
 
 impl LidarNoise {
     fn inv_sigma(&self, m: &Correspondence, world_from_body: &Pose) -> f64 {
         let across_m = self.bearing_sigma_rad * m.point_body().norm();
-        let var = self.sigma_m.powi(2) + across_m.powi(2) * m.bearing_gain(world_from_body);
+        let spread_m = match m {
+            Correspondence::Line { spread_m, .. } if self.edge_spread => *spread_m,
+            _ => 0.0,
+        };
+        let var = self.sigma_m.powi(2)
+            + across_m.powi(2) * m.bearing_gain(world_from_body)
+            + spread_m.powi(2);
         1.0 / var.sqrt()
     }
 }
@@ -353,11 +364,13 @@ mod tests {
                 point_body: Vector3::new(-1.0, 4.0, 1.0),
                 point: Vector3::new(0.0, 3.0, 0.0),
                 direction: Vector3::new(0.1, 0.3, 1.0).normalize(),
+                spread_m: 0.0,
             },
         ];
         let noise = LidarNoise {
             sigma_m: 0.05,
             bearing_sigma_rad: 0.002,
+            edge_spread: false,
         };
         let at = Pose::identity();
         KeyframeLidarFactor::new(VarId(0), matches, noise, &at, Loss::Huber { delta }).unwrap()
@@ -371,6 +384,7 @@ mod tests {
         let noise = LidarNoise {
             sigma_m: 0.02,
             bearing_sigma_rad: 0.002,
+            edge_spread: false,
         };
         let at = Pose::identity();
         let head_on = Correspondence::Plane {
@@ -398,6 +412,7 @@ mod tests {
             point_body: Vector3::new(10.0, 0.0, 0.0),
             point: Vector3::zeros(),
             direction: Vector3::x(),
+            spread_m: 0.0,
         };
         assert!((1.0 / noise.inv_sigma(&along, &at) - expect).abs() < 1e-12);
         let constant = LidarNoise {
@@ -405,6 +420,21 @@ mod tests {
             ..noise
         };
         assert_eq!(1.0 / constant.inv_sigma(&grazing, &at), 0.02);
+        // An edge point's own sampling spread adds to its variance only when asked for.
+        let spread = Correspondence::Line {
+            point_body: Vector3::new(10.0, 0.0, 0.0),
+            point: Vector3::zeros(),
+            direction: Vector3::x(),
+            spread_m: 0.03,
+        };
+        assert_eq!(1.0 / constant.inv_sigma(&spread, &at), 0.02);
+        let with_spread = LidarNoise {
+            edge_spread: true,
+            ..constant
+        };
+        let expect_spread = (0.02f64.powi(2) + 0.03f64.powi(2)).sqrt();
+        assert!((1.0 / with_spread.inv_sigma(&spread, &at) - expect_spread).abs() < 1e-12);
+        assert_eq!(1.0 / with_spread.inv_sigma(&grazing, &at), 0.02);
         let neg = LidarNoise {
             bearing_sigma_rad: -1.0,
             ..noise
@@ -443,6 +473,7 @@ mod tests {
             point_body: Vector3::new(0.0, 0.3, 5.0),
             point: Vector3::zeros(),
             direction: Vector3::z(),
+            spread_m: 0.0,
         };
         let all = vec![
             plane(0.01),

@@ -296,6 +296,7 @@ mod tests {
             sensor: SensorId(0),
             channel: 0,
             label,
+            spread_m: 0.0,
         }
     }
 

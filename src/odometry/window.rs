@@ -106,6 +106,10 @@ pub struct WindowParams {
     /// point's sigma, in the share that lies along its residual (`lidar_factors::LidarNoise`):
     /// far points at grazing incidence weigh less. 0 gives the constant `lidar_sigma_m`.
     pub lidar_bearing_sigma_rad: f64,
+    /// Add each edge point's sampling uncertainty along its channel (`FeaturePoint::spread_m`,
+    /// a fraction of the point spacing, so it grows with range) to its variance: far breaks
+    /// and unrefined line edges weigh less.
+    pub lidar_edge_spread: bool,
     /// Huber threshold on the whitened LiDAR residual (in sigmas).
     pub lidar_huber_sigmas: f64,
     /// Outlier gate on the correspondences of each LiDAR factor, as in scan-to-map: matches
@@ -144,6 +148,7 @@ impl Default for WindowParams {
             max_corr_dist_m: 1.0,
             lidar_sigma_m: 0.02,
             lidar_bearing_sigma_rad: 0.0,
+            lidar_edge_spread: false,
             lidar_huber_sigmas: 3.0,
             lidar_gate_sigmas: 3.0,
             lidar_gate_min_m: 0.01,
@@ -621,6 +626,7 @@ impl SlidingWindow {
         let noise = LidarNoise {
             sigma_m: w.lidar_sigma_m,
             bearing_sigma_rad: w.lidar_bearing_sigma_rad,
+            edge_spread: w.lidar_edge_spread,
         };
         if let Some(f) = KeyframeLidarFactor::new(pose_id(seq), m, noise, pose, loss) {
             p.add_factor(Box::new(f), None)?;

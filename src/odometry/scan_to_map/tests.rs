@@ -103,6 +103,7 @@ fn scan(
             sensor: SensorId(0),
             channel: 0,
             label,
+            spread_m: 0.0,
         })
     };
     let mut planes = Vec::new();
@@ -141,6 +142,7 @@ fn map_with(faces: &[Face], segs: &[Segment], params: &LocalMapParams) -> LocalM
         sensor: SensorId(0),
         channel: 0,
         label,
+        spread_m: 0.0,
     };
     let frame = MergedFrame {
         t_ref: Stamp(0),
@@ -330,6 +332,7 @@ fn plane_budget_thins_the_registered_planes_evenly() {
         sensor: SensorId(0),
         channel: 0,
         label: FeatureLabel::Plane,
+        spread_m: 0.0,
     };
     let frame = MergedFrame {
         t_ref: Stamp(0),
