@@ -464,11 +464,12 @@ fn scatter_test(
 }
 
 /// The corner a line edge marks, between the samples: the point nearest to both arms' lines
-/// (each fitted without the samples next to the corner, which may lie on either face). The
-/// sharpest sample is up to a spacing off the corner, on one face or the other, and the spacing
-/// grows with range, so the raw samples of one corner seen from far and from near disagree by a
-/// range-dependent amount that a forward-looking sensor turns into drift. `None` (keep the
-/// sample) if the lines miss each other or the corner lands more than two spacings away.
+/// (the window split at the sample where two lines fit it best, that sample in neither arm: it
+/// may lie on either face). The sharpest sample is up to a spacing off the corner, on one face
+/// or the other, and the spacing grows with range, so the raw samples of one corner seen from
+/// far and from near disagree by a range-dependent amount that a forward-looking sensor turns
+/// into drift. `None` (keep the sample) if the lines miss each other or the corner lands more
+/// than two of the window's largest steps away.
 fn corner_point(
     pts: &[ChannelPt],
     prefix: &Prefix,
@@ -478,8 +479,13 @@ fn corner_point(
 ) -> Option<Vector3<f64>> {
     let at = pts.get(i)?.p;
     let (lo, hi) = (left.0, right.1);
-    let (l_lo, l_hi) = (lo, i.checked_sub(1)?);
-    let (r_lo, r_hi) = (i + 1, hi);
+    // The arms split where two lines fit best, not at the sharpest sample: where one face is
+    // sampled densely and the other sparsely (a wall above a floor seen at grazing incidence)
+    // the sharpest bend is a sample or two into the dense face, and splitting there would
+    // bend the sparse arm's line towards it.
+    let split = best_split(prefix, lo, hi).unwrap_or(i);
+    let (l_lo, l_hi) = (lo, split.checked_sub(1)?);
+    let (r_lo, r_hi) = (split + 1, hi);
     if l_hi < l_lo + 2 || r_hi < r_lo + 2 {
         return None;
     }
@@ -495,8 +501,38 @@ fn corner_point(
     let s = (b * e - d) / denom;
     let t = (e - b * d) / denom;
     let corner = 0.5 * ((pl + dl * s) + (pr + dr * t));
-    let spacing = (pts.get(hi)?.p - pts.get(lo)?.p).norm() / (hi - lo) as f64;
+    // The largest step in the window: the sparse face's spacing where the two differ.
+    let spacing = pts
+        .get(lo..=hi)?
+        .windows(2)
+        .map(|w| match w {
+            [a, b] => (b.p - a.p).norm(),
+            _ => 0.0,
+        })
+        .fold(0.0, f64::max);
     ((corner - at).norm() <= 2.0 * spacing).then_some(corner)
+}
+
+/// The sample between the two arms of a bent run `lo..=hi`: the `m` that minimizes the summed
+/// squared distances of `lo..m` and `m+1..=hi` from their own least-squares lines (each arm at
+/// least three points; `m` itself, which may lie on either face, is in neither). `None` if the
+/// run is too short.
+fn best_split(prefix: &Prefix, lo: usize, hi: usize) -> Option<usize> {
+    let sse = |a: usize, b: usize| -> Option<f64> {
+        let w = prefix.window(a, b)?;
+        let [l1, _, _] = sym3_eigenvalues(&w.scatter);
+        Some((w.scatter.trace() - l1).max(0.0) * (b + 1 - a) as f64)
+    };
+    let mut best: Option<(f64, usize)> = None;
+    for m in (lo + 3)..hi.saturating_sub(2) {
+        let (Some(a), Some(b)) = (sse(lo, m - 1), sse(m + 1, hi)) else {
+            continue;
+        };
+        if best.is_none_or(|(c, _)| a + b < c) {
+            best = Some((a + b, m));
+        }
+    }
+    best.map(|(_, m)| m)
 }
 
 fn is_corner(

@@ -522,3 +522,99 @@ fn breaks_off_keeps_the_segments_and_drops_only_the_breaks() {
     assert!(on.stats.lines >= 1);
     assert_eq!(off.planes, on.planes);
 }
+
+/// The simulator's Horizon pattern (docs/simulator.md 3.2.1): 6 lines, 240 000 points/s.
+fn horizon_scan(scene: &[Patch], secs: f64, noise: f64, seed: u64) -> Vec<LidarPoint> {
+    use std::f64::consts::PI;
+    let mut rng = Noise(seed);
+    let n = (240_000.0 * secs) as usize;
+    let b = 25.1f64 / 6.0;
+    let mut out = Vec::new();
+    for k in 0..n {
+        let t = k as f64 / 240_000.0;
+        let l = (k % 6) as f64;
+        let phi = 2.0 * PI * l / 6.0;
+        let c = -12.55 + b * (l + 0.5);
+        let az = (40.85 * (2.0 * PI * 24.37 * t + 1.7 * phi).sin()).to_radians();
+        let el = (c + b / 2.0
+            * (0.72 * (2.0 * PI * 211.3 * t + phi).sin()
+                + 0.28 * (2.0 * PI * 1.713 * t + 2.3 * phi).sin()))
+        .to_radians();
+        let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+        if let Some(p) = cast(dir, scene) {
+            out.push(point(
+                p + dir * (noise * rng.next()),
+                l as u16,
+                (t * 1e9) as i64,
+            ));
+        }
+    }
+    out
+}
+
+/// On planes alone the simulator's Horizon pattern gives no edges (its turn-arounds are smooth),
+/// and at a floor-wall junction 12 m ahead the raw line edges all sit on the wall, 2-4 cm above
+/// the corner: the wall is sampled densely, the floor at grazing incidence sparsely, so the
+/// sharpest sample is the wall's first. A bias with one sign that grows with range, which a
+/// forward-looking sensor turns into a height drift (`docs/estimator.md`); refinement puts the
+/// edges on the corner.
+#[test]
+fn horizon_edges_sit_above_a_floor_junction_unless_refined() {
+    let wall = |x: f64| Patch::new([x, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], 50.0, 50.0);
+    let floor = || {
+        Patch::new(
+            [0.0, 0.0, -1.15],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            80.0,
+            80.0,
+        )
+    };
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    let oblique = Patch::new([6.0, 0.0, 0.0], [s, s, 0.0], [0.0, 0.0, 1.0], 50.0, 50.0);
+    for scene in [
+        vec![wall(3.0)],
+        vec![wall(15.0)],
+        vec![oblique],
+        vec![floor()],
+    ] {
+        for noise in [0.0, 0.0346] {
+            let f = solid(&horizon_scan(&scene, 0.1, noise, 3));
+            assert_eq!((f.stats.lines, f.stats.breaks), (0, 0), "noise {noise}");
+            assert!(f.planes.len() > 1500, "{} planes", f.planes.len());
+        }
+    }
+    let scene = vec![floor(), wall(12.0)];
+    let points = horizon_scan(&scene, 0.1, 0.0, 3);
+    // height above the junction line x = 12, z = -1.15 (edges on the wall face)
+    let heights = |f: &FeatureSet| -> Vec<f64> {
+        f.edges
+            .iter()
+            .filter(|e| e.label == FeatureLabel::Line)
+            .map(|e| e.xyz.z + 1.15)
+            .collect()
+    };
+    let raw = heights(&solid(&points));
+    assert!(raw.len() >= 8, "{} raw line edges", raw.len());
+    assert!(
+        raw.iter().all(|&h| (0.015..0.05).contains(&h)),
+        "raw heights {raw:?}"
+    );
+    let refined = heights(&extract_features(
+        SensorId(0),
+        LidarKind::SolidState,
+        &points,
+        &with_refinement(true),
+    ));
+    assert!(refined.len() >= 8, "{} refined line edges", refined.len());
+    let mean = refined.iter().sum::<f64>() / refined.len() as f64;
+    // refined: 1-5 mm above (raw: 22-39 mm)
+    assert!(
+        refined.iter().all(|h| h.abs() < 0.006),
+        "refined heights {refined:?}"
+    );
+    assert!(
+        mean.abs() < 0.004,
+        "refined mean height {mean}, {refined:?}"
+    );
+}
