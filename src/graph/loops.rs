@@ -5,8 +5,11 @@
 //! the closest one is verified. Verification registers the query keyframe's cloud to a submap of
 //! the candidate's `submap_half_width` neighbours (expressed in the candidate's body frame),
 //! starting from the graph's relative pose, then checks convergence, overlap (fraction of query
-//! points with a submap point within `overlap_distance_m`), the RMSE of those distances and the
-//! size of the correction. Every verified candidate is recorded, accepted or with its reason.
+//! points with a submap point within `overlap_distance_m`), the RMSE of those distances, the
+//! size of the correction and the agreement with a registration to the candidate keyframe
+//! alone. The loop's measurement is the submap registration, or the candidate-alone one where
+//! the caller asks for it ([`Measurement`]). Every verified candidate is recorded, accepted or
+//! with its reason.
 
 use super::LoopParams;
 use super::pose_graph::PoseGraph;
@@ -24,6 +27,18 @@ use serde::{Deserialize, Serialize};
 pub enum LoopRegistration {
     Gicp,
     PointToPlane,
+}
+
+/// Which registration a loop's measurement comes from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Measurement {
+    /// The query registered to the candidate's submap.
+    #[default]
+    Submap,
+    /// The query registered to the candidate keyframe alone (the cross-check), used when it
+    /// agrees with the submap registration.
+    CandidateKeyframe,
 }
 
 /// One verified candidate, as written to run.json.
@@ -52,6 +67,22 @@ pub struct LoopRecord {
     /// The measured `candidate_from_query` (translation, quaternion x y z w).
     pub candidate_from_query_xyz: [f64; 3],
     pub candidate_from_query_quat_xyzw: [f64; 4],
+    /// Which registration `candidate_from_query` comes from.
+    #[serde(default)]
+    pub measurement: Measurement,
+    /// The cross-check (registration to the candidate keyframe alone): fraction of query
+    /// points within `overlap_distance_m` of the candidate's cloud after it, and its
+    /// `candidate_from_query`; zeros (identity) when it did not run.
+    #[serde(default)]
+    pub cross_check_overlap: f64,
+    #[serde(default)]
+    pub cross_check_xyz: [f64; 3],
+    #[serde(default = "identity_quat_xyzw")]
+    pub cross_check_quat_xyzw: [f64; 4],
+}
+
+fn identity_quat_xyzw() -> [f64; 4] {
+    [0.0, 0.0, 0.0, 1.0]
 }
 
 /// Where verification gets the body-frame clouds of earlier keyframes (by keyframe index):
@@ -164,7 +195,11 @@ fn empty_record(graph: &PoseGraph, query: usize, c: &Candidate) -> LoopRecord {
         correction_m: 0.0,
         correction_rad: 0.0,
         candidate_from_query_xyz: [0.0; 3],
-        candidate_from_query_quat_xyzw: [0.0, 0.0, 0.0, 1.0],
+        candidate_from_query_quat_xyzw: identity_quat_xyzw(),
+        measurement: Measurement::Submap,
+        cross_check_overlap: 0.0,
+        cross_check_xyz: [0.0; 3],
+        cross_check_quat_xyzw: identity_quat_xyzw(),
     }
 }
 
@@ -217,8 +252,9 @@ impl<'a> Registration<'a> {
 }
 
 /// Verifies `candidate` for keyframe `query` (whose body-frame cloud is `source`; the clouds of
-/// earlier keyframes come from `clouds`); the record says whether it holds and why not. Fails
-/// only when a stored cloud cannot be read.
+/// earlier keyframes come from `clouds`); the record says whether it holds and why not, and
+/// carries the measurement from the registration `measure` names. Fails only when a stored
+/// cloud cannot be read.
 pub fn verify<C: KeyframeClouds + ?Sized>(
     graph: &PoseGraph,
     clouds: &C,
@@ -226,6 +262,7 @@ pub fn verify<C: KeyframeClouds + ?Sized>(
     query: usize,
     c: &Candidate,
     p: &LoopParams,
+    measure: Measurement,
 ) -> Result<LoopRecord> {
     let mut rec = empty_record(graph, query, c);
     let (Some(qn), Some(cn)) = (graph.nodes.get(query), graph.nodes.get(c.index)) else {
@@ -258,37 +295,61 @@ pub fn verify<C: KeyframeClouds + ?Sized>(
     rec.correction_rad = corr.rotation.angle();
     rec.candidate_from_query_xyz = m.translation.vector.into();
     rec.candidate_from_query_quat_xyzw = quat_xyzw(&m);
-    rec.reason = match rejection(&rec, r.converged, p) {
-        Some(reason) => Some(reason),
-        None => disagreement(clouds.cloud(c.index)?.as_deref(), &registration, &m, p),
-    };
+    rec.reason = rejection(&rec, r.converged, p);
+    if rec.reason.is_none() {
+        let candidate_cloud = clouds.cloud(c.index)?;
+        let (reason, single) = cross_check(candidate_cloud.as_deref(), &registration, &m, p);
+        rec.reason = reason;
+        if let (Some(single), Some(cloud)) = (single, candidate_cloud.as_deref()) {
+            rec.cross_check_overlap = match KdTree::new(cloud) {
+                Ok(tree) => overlap(&tree, &source_ds, &single, p.overlap_distance_m).0,
+                Err(_) => 0.0,
+            };
+            rec.cross_check_xyz = single.translation.vector.into();
+            rec.cross_check_quat_xyzw = quat_xyzw(&single);
+            if rec.reason.is_none() && measure == Measurement::CandidateKeyframe {
+                rec.measurement = measure;
+                rec.candidate_from_query_xyz = rec.cross_check_xyz;
+                rec.candidate_from_query_quat_xyzw = rec.cross_check_quat_xyzw;
+            }
+        }
+    }
     rec.accepted = rec.reason.is_none();
     Ok(rec)
 }
 
 /// Cross-check against the candidate keyframe alone: a submap whose keyframes are mutually
 /// inconsistent (e.g. odometry that slid during a static start) is blurred and pulls the
-/// registration off; the single keyframe's own cloud is not. `None` when both agree.
-fn disagreement(
+/// registration off; the single keyframe's own cloud is not. Returns the reason to reject
+/// (`None` when both agree) and the single-keyframe registration when there was one.
+fn cross_check(
     candidate_cloud: Option<&[Vector3<f64>]>,
     registration: &Registration<'_>,
     submap_result: &Pose,
     p: &LoopParams,
-) -> Option<String> {
-    let target = candidate_cloud?;
+) -> (Option<String>, Option<Pose>) {
+    let Some(target) = candidate_cloud else {
+        return (None, None);
+    };
     let single = match registration.align(target, submap_result) {
         Ok(r) => r.target_from_source,
-        Err(e) => return Some(format!("single-keyframe cross-check failed: {e}")),
+        Err(e) => {
+            return (
+                Some(format!("single-keyframe cross-check failed: {e}")),
+                None,
+            );
+        }
     };
     let d = submap_result.inverse() * single;
     let (dt, dr) = (d.translation.vector.norm(), d.rotation.angle());
-    (dt > p.max_disagreement_m || dr > p.max_disagreement_rad).then(|| {
+    let reason = (dt > p.max_disagreement_m || dr > p.max_disagreement_rad).then(|| {
         format!(
             "submap and single-keyframe registrations disagree by {dt:.3} m / {dr:.4} rad \
              (limits {:.3} m / {:.4} rad)",
             p.max_disagreement_m, p.max_disagreement_rad
         )
-    })
+    });
+    (reason, Some(single))
 }
 
 /// The measured `candidate_from_query` of a record.

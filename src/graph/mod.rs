@@ -24,7 +24,7 @@ use crate::registration::voxel;
 use crate::solver::{LmParams, Loss, SolveReport};
 use crate::sync::Sweep;
 use crate::time::Stamp;
-use loops::{KeyframeClouds, LoopRecord, LoopRegistration};
+use loops::{KeyframeClouds, LoopRecord, LoopRegistration, Measurement};
 use nalgebra::{Point3, Vector3};
 use pose_graph::{Edge, PoseGraph, diagonal_sqrt_info};
 use serde::{Deserialize, Serialize};
@@ -65,6 +65,10 @@ pub struct LoopParams {
     /// candidate keyframe alone (m, rad).
     pub max_disagreement_m: f64,
     pub max_disagreement_rad: f64,
+    /// The end-to-start closure of [`LoopClosure::finish`] (last keyframe against keyframe 0)
+    /// is measured against keyframe 0 alone instead of its submap (docs/loops.md): the submap
+    /// of the start also holds the first keyframes of motion, whose relative errors blur it.
+    pub start_closure_on_first_keyframe: bool,
     /// After a rejected candidate, this many keyframes are not queried.
     pub retry_keyframes: usize,
 }
@@ -97,6 +101,7 @@ impl Default for LoopParams {
             max_correction_rad: 0.35,
             max_disagreement_m: 0.05,
             max_disagreement_rad: 0.01,
+            start_closure_on_first_keyframe: true,
             retry_keyframes: 1,
         }
     }
@@ -267,6 +272,7 @@ impl LoopClosure {
                 k,
                 &c,
                 &self.params,
+                Measurement::Submap,
             )?),
             None => None,
         };
@@ -321,7 +327,20 @@ impl LoopClosure {
             return Ok(out);
         };
         for c in candidates {
-            let rec = loops::verify(&self.graph, &self.clouds, &cloud, k, &c, &self.params)?;
+            let measure = if c.index == 0 && self.params.start_closure_on_first_keyframe {
+                Measurement::CandidateKeyframe
+            } else {
+                Measurement::Submap
+            };
+            let rec = loops::verify(
+                &self.graph,
+                &self.clouds,
+                &cloud,
+                k,
+                &c,
+                &self.params,
+                measure,
+            )?;
             self.report.candidates += 1;
             if rec.accepted {
                 self.close(&rec)?;

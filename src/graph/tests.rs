@@ -1,6 +1,6 @@
 //! Pose graph, candidate search, verification and re-rendering on synthetic data.
 
-use super::loops::{Candidate, find_candidate, verify};
+use super::loops::{Candidate, Measurement, find_candidate, verify};
 use super::pose_graph::PoseGraph;
 use super::*;
 use nalgebra::{Translation3, UnitQuaternion};
@@ -166,7 +166,7 @@ fn verification_accepts_true_loop_and_rejects_wrong_place() {
     };
     // Only the candidate itself in the submap (node 1 is newer than the query's predecessor? no:
     // newest = 1, so nodes 0..=1 form it; both are consistent with the truth).
-    let rec = verify(&g, &clouds[..], &clouds[2], 2, &c, &p).unwrap();
+    let rec = verify(&g, &clouds[..], &clouds[2], 2, &c, &p, Measurement::Submap).unwrap();
     assert!(rec.accepted, "{rec:?}");
     let m = loops::measured(&rec);
     let err = (truth[0].inverse() * truth[2]).inverse() * m;
@@ -178,7 +178,7 @@ fn verification_accepts_true_loop_and_rejects_wrong_place() {
         .map(|w| Vector3::new(-w.y * 1.3 + 3.0, w.x * 0.7, w.z))
         .collect();
     clouds[2] = voxel::downsample(&body_cloud(&other, &truth[2]), p.voxel_m);
-    let bad = verify(&g, &clouds[..], &clouds[2], 2, &c, &p).unwrap();
+    let bad = verify(&g, &clouds[..], &clouds[2], 2, &c, &p, Measurement::Submap).unwrap();
     assert!(!bad.accepted, "{bad:?}");
     assert!(bad.reason.is_some());
 }
@@ -285,6 +285,58 @@ fn finish_also_closes_the_end_to_the_start() {
     );
     assert_eq!(candidates.last(), Some(&0), "{candidates:?}");
     assert_eq!(candidates.len(), 2, "{candidates:?}");
+    // The closure to the start is measured against keyframe 0 alone, the other on its submap.
+    let measurements: Vec<Measurement> = recs.iter().map(|r| r.measurement).collect();
+    assert_eq!(
+        measurements,
+        [Measurement::Submap, Measurement::CandidateKeyframe],
+        "{recs:?}"
+    );
     let err = (lc.poses()[128].translation.vector - truth[128].translation.vector).norm();
     assert!(err < 0.05, "{err}");
+}
+
+#[test]
+fn measurement_on_the_candidate_alone_avoids_a_blurred_submap() {
+    // The candidate's neighbour is placed 2.5 cm off by the graph (mutually inconsistent submap
+    // keyframes): the submap registration is pulled part of the way, the registration to the
+    // candidate keyframe alone is not.
+    let world = room();
+    let truth = [
+        pose(0.0, 0.0, 0.0),
+        pose(0.6, 0.4, 0.03),
+        pose(0.3, 0.2, 0.04),
+    ];
+    let believed = [
+        truth[0],
+        pose(0.02, -0.015, 0.0) * truth[1],
+        truth[2] * pose(0.1, -0.05, 0.01),
+    ];
+    let mut g = PoseGraph::default();
+    let mut clouds = Vec::new();
+    let base = LoopParams {
+        submap_half_width: 1,
+        ..LoopParams::default()
+    };
+    for (k, (t, b)) in truth.iter().zip(&believed).enumerate() {
+        g.add_node(Stamp::from_secs_f64(30.0 * k as f64), b);
+        clouds.push(voxel::downsample(&body_cloud(&world, t), base.voxel_m));
+    }
+    g.set_estimates(&believed);
+    let c = Candidate {
+        index: 0,
+        distance_m: 0.35,
+    };
+    let error_m = |measure: Measurement| {
+        let rec = verify(&g, &clouds[..], &clouds[2], 2, &c, &base, measure).unwrap();
+        assert_eq!(rec.measurement, measure);
+        assert!(rec.accepted, "{rec:?}");
+        let err = (truth[0].inverse() * truth[2]).inverse() * loops::measured(&rec);
+        err.translation.vector.norm()
+    };
+    let on_submap = error_m(Measurement::Submap);
+    let on_candidate = error_m(Measurement::CandidateKeyframe);
+    println!("loop error on the submap {on_submap:.4} m, on the candidate {on_candidate:.4} m");
+    assert!(on_submap > 0.005, "{on_submap}");
+    assert!(on_candidate < 0.002, "{on_candidate}");
 }
