@@ -163,7 +163,11 @@ fn submap<C: KeyframeClouds + ?Sized>(
 }
 
 /// Overlap fraction and RMSE of the query points within `overlap_distance_m` of the target.
-fn overlap(target: &KdTree, source: &[Vector3<f64>], t: &Pose, max_d: f64) -> (f64, f64) {
+/// Zeros when the target is empty (no tree).
+fn overlap(target: &[Vector3<f64>], source: &[Vector3<f64>], t: &Pose, max_d: f64) -> (f64, f64) {
+    let Ok(target) = KdTree::new(target) else {
+        return (0.0, 0.0);
+    };
     let (mut n, mut ss) = (0usize, 0.0);
     for s in source {
         let w = (t * Point3::from(*s)).coords;
@@ -282,10 +286,7 @@ pub fn verify<C: KeyframeClouds + ?Sized>(
     };
     let m = r.target_from_source;
     let source_ds = voxel::downsample(source, p.voxel_m);
-    let (ov, rmse) = match KdTree::new(&target) {
-        Ok(tree) => overlap(&tree, &source_ds, &m, p.overlap_distance_m),
-        Err(_) => (0.0, 0.0),
-    };
+    let (ov, rmse) = overlap(&target, &source_ds, &m, p.overlap_distance_m);
     let corr = guess.inverse() * m;
     rec.overlap = ov;
     rec.rmse_m = rmse;
@@ -296,21 +297,23 @@ pub fn verify<C: KeyframeClouds + ?Sized>(
     rec.candidate_from_query_xyz = m.translation.vector.into();
     rec.candidate_from_query_quat_xyzw = quat_xyzw(&m);
     rec.reason = rejection(&rec, r.converged, p);
-    if rec.reason.is_none() {
-        let candidate_cloud = clouds.cloud(c.index)?;
-        let (reason, single) = cross_check(candidate_cloud.as_deref(), &registration, &m, p);
-        rec.reason = reason;
-        if let (Some(single), Some(cloud)) = (single, candidate_cloud.as_deref()) {
-            rec.cross_check_overlap = match KdTree::new(cloud) {
-                Ok(tree) => overlap(&tree, &source_ds, &single, p.overlap_distance_m).0,
-                Err(_) => 0.0,
-            };
-            rec.cross_check_xyz = single.translation.vector.into();
-            rec.cross_check_quat_xyzw = quat_xyzw(&single);
-            if rec.reason.is_none() && measure == Measurement::CandidateKeyframe {
-                rec.measurement = measure;
-                rec.candidate_from_query_xyz = rec.cross_check_xyz;
-                rec.candidate_from_query_quat_xyzw = rec.cross_check_quat_xyzw;
+    if rec.reason.is_none()
+        && let Some(cloud) = clouds.cloud(c.index)?
+    {
+        match registration.align(&cloud, &m) {
+            Err(e) => rec.reason = Some(format!("single-keyframe cross-check failed: {e}")),
+            Ok(single) => {
+                let single = single.target_from_source;
+                rec.cross_check_overlap =
+                    overlap(&cloud, &source_ds, &single, p.overlap_distance_m).0;
+                rec.cross_check_xyz = single.translation.vector.into();
+                rec.cross_check_quat_xyzw = quat_xyzw(&single);
+                rec.reason = disagreement(&m, &single, p);
+                if rec.reason.is_none() && measure == Measurement::CandidateKeyframe {
+                    rec.measurement = measure;
+                    rec.candidate_from_query_xyz = rec.cross_check_xyz;
+                    rec.candidate_from_query_quat_xyzw = rec.cross_check_quat_xyzw;
+                }
             }
         }
     }
@@ -318,38 +321,20 @@ pub fn verify<C: KeyframeClouds + ?Sized>(
     Ok(rec)
 }
 
-/// Cross-check against the candidate keyframe alone: a submap whose keyframes are mutually
-/// inconsistent (e.g. odometry that slid during a static start) is blurred and pulls the
-/// registration off; the single keyframe's own cloud is not. Returns the reason to reject
-/// (`None` when both agree) and the single-keyframe registration when there was one.
-fn cross_check(
-    candidate_cloud: Option<&[Vector3<f64>]>,
-    registration: &Registration<'_>,
-    submap_result: &Pose,
-    p: &LoopParams,
-) -> (Option<String>, Option<Pose>) {
-    let Some(target) = candidate_cloud else {
-        return (None, None);
-    };
-    let single = match registration.align(target, submap_result) {
-        Ok(r) => r.target_from_source,
-        Err(e) => {
-            return (
-                Some(format!("single-keyframe cross-check failed: {e}")),
-                None,
-            );
-        }
-    };
+/// The cross-check against the candidate keyframe alone (`single`, registered from the submap
+/// result): a submap whose keyframes are mutually inconsistent (e.g. odometry that slid during
+/// a static start) is blurred and pulls the registration off; the single keyframe's own cloud
+/// is not. The reason to reject, `None` when both agree.
+fn disagreement(submap_result: &Pose, single: &Pose, p: &LoopParams) -> Option<String> {
     let d = submap_result.inverse() * single;
     let (dt, dr) = (d.translation.vector.norm(), d.rotation.angle());
-    let reason = (dt > p.max_disagreement_m || dr > p.max_disagreement_rad).then(|| {
+    (dt > p.max_disagreement_m || dr > p.max_disagreement_rad).then(|| {
         format!(
             "submap and single-keyframe registrations disagree by {dt:.3} m / {dr:.4} rad \
              (limits {:.3} m / {:.4} rad)",
             p.max_disagreement_m, p.max_disagreement_rad
         )
-    });
-    (reason, Some(single))
+    })
 }
 
 /// The measured `candidate_from_query` of a record.

@@ -78,6 +78,24 @@ fn body_cloud(world: &[Vector3<f64>], world_from_body: &Pose) -> Vec<Vector3<f64
         .collect()
 }
 
+/// A graph whose nodes (30 s apart) hold the `believed` poses, and each node's body cloud of
+/// `room()` seen from its `truth` pose, voxel-downsampled.
+fn graph_with_clouds(
+    truth: &[Pose],
+    believed: &[Pose],
+    voxel_m: f64,
+) -> (PoseGraph, Vec<Vec<Vector3<f64>>>) {
+    let world = room();
+    let mut g = PoseGraph::default();
+    let mut clouds = Vec::new();
+    for (k, (t, b)) in truth.iter().zip(believed).enumerate() {
+        g.add_node(Stamp::from_secs_f64(30.0 * k as f64), b);
+        clouds.push(voxel::downsample(&body_cloud(&world, t), voxel_m));
+    }
+    g.set_estimates(believed);
+    (g, clouds)
+}
+
 #[test]
 fn loop_edge_pulls_drifted_chain_back() {
     let truth = circle(41);
@@ -148,18 +166,12 @@ fn verification_accepts_true_loop_and_rejects_wrong_place() {
     ];
     // The graph believes the query is 0.3 m and 1.5 degrees off.
     let believed = [truth[0], truth[1], truth[2] * pose(0.25, -0.15, 0.025)];
-    let mut g = PoseGraph::default();
-    let mut clouds = Vec::new();
     let mut p = LoopParams {
         submap_half_width: 1,
         ..LoopParams::default()
     };
     p.registration.stages.truncate(3);
-    for (k, (t, b)) in truth.iter().zip(&believed).enumerate() {
-        g.add_node(Stamp::from_secs_f64(30.0 * k as f64), b);
-        clouds.push(voxel::downsample(&body_cloud(&world, t), p.voxel_m));
-    }
-    g.set_estimates(&believed);
+    let (g, mut clouds) = graph_with_clouds(&truth, &believed, p.voxel_m);
     let c = Candidate {
         index: 0,
         distance_m: 0.3,
@@ -301,7 +313,6 @@ fn measurement_on_the_candidate_alone_avoids_a_blurred_submap() {
     // The candidate's neighbour is placed 2.5 cm off by the graph (mutually inconsistent submap
     // keyframes): the submap registration is pulled part of the way, the registration to the
     // candidate keyframe alone is not.
-    let world = room();
     let truth = [
         pose(0.0, 0.0, 0.0),
         pose(0.6, 0.4, 0.03),
@@ -312,17 +323,11 @@ fn measurement_on_the_candidate_alone_avoids_a_blurred_submap() {
         pose(0.02, -0.015, 0.0) * truth[1],
         truth[2] * pose(0.1, -0.05, 0.01),
     ];
-    let mut g = PoseGraph::default();
-    let mut clouds = Vec::new();
     let base = LoopParams {
         submap_half_width: 1,
         ..LoopParams::default()
     };
-    for (k, (t, b)) in truth.iter().zip(&believed).enumerate() {
-        g.add_node(Stamp::from_secs_f64(30.0 * k as f64), b);
-        clouds.push(voxel::downsample(&body_cloud(&world, t), base.voxel_m));
-    }
-    g.set_estimates(&believed);
+    let (g, clouds) = graph_with_clouds(&truth, &believed, base.voxel_m);
     let c = Candidate {
         index: 0,
         distance_m: 0.35,
