@@ -107,7 +107,50 @@ where
         cov += d * d.transpose();
     }
     cov /= n as f64;
-    Some(sorted_eigen(c, cov))
+    Some(closed_form_eigen(c, cov).unwrap_or_else(|| sorted_eigen(c, cov)))
+}
+
+/// The eigen-decomposition of a scatter matrix without iterations: eigenvalues from
+/// [`sym3_eigenvalues`], the largest and smallest axes as the cross product of two rows of
+/// `cov - lambda I` (the rows span the plane orthogonal to a simple eigenvalue's axis; the pair
+/// with the longest product is the best conditioned), the middle axis orthogonal to both.
+/// `None` when an eigenvalue is not separated from the others by a millionth of the spread
+/// (two equal eigenvalues leave their axes undetermined): [`sorted_eigen`] decides those. The
+/// local map fits one such matrix per correspondence (5 points), where nalgebra's iterative
+/// solver cost 3 % of a whole run.
+fn closed_form_eigen(centroid: Vector3<f64>, cov: Matrix3<f64>) -> Option<Scatter> {
+    const MIN_GAP: f64 = 1e-6;
+    let [l1, l2, l3] = sym3_eigenvalues(&cov);
+    let spread = l1 - l3;
+    if spread.is_nan()
+        || spread <= 0.0
+        || l1 - l2 <= MIN_GAP * spread
+        || l2 - l3 <= MIN_GAP * spread
+    {
+        return None;
+    }
+    let axis = |l: f64, gap2: f64| -> Option<Vector3<f64>> {
+        let a = cov - Matrix3::from_diagonal_element(l);
+        let (r0, r1, r2) = (
+            a.row(0).transpose(),
+            a.row(1).transpose(),
+            a.row(2).transpose(),
+        );
+        let best = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)]
+            .into_iter()
+            .max_by(|x, y| x.norm_squared().total_cmp(&y.norm_squared()))?;
+        // |r_i x r_j| is at most the product of the other two gaps: far below it, rounding
+        // dominates the direction.
+        (best.norm_squared() > 1e-12 * gap2).then(|| best.normalize())
+    };
+    let first = axis(l1, ((l1 - l2) * (l1 - l3)).powi(2))?;
+    let last = axis(l3, ((l1 - l3) * (l2 - l3)).powi(2))?;
+    let middle = last.cross(&first).try_normalize(1e-12)?;
+    Some(Scatter {
+        centroid,
+        lambda: [l1.max(0.0), l2.max(0.0), l3.max(0.0)],
+        axes: [first, middle, last],
+    })
 }
 
 /// Eigenvalues of a symmetric positive semi-definite 3x3 matrix (a scatter matrix), descending.
@@ -546,6 +589,52 @@ mod tests {
             .collect();
         want.sort_by(|a, b| b.total_cmp(a));
         want
+    }
+
+    /// The closed-form axes agree with nalgebra's (up to sign) on scatter matrices of every
+    /// shape, and the eigenvalues stay those of `sym3_eigenvalues`.
+    #[test]
+    fn closed_form_axes_match_nalgebra() {
+        let mut unit = uniform(0x9e37_79b9_7f4a_7c15);
+        let mut checked = 0;
+        for k in 0..3000 {
+            let scale = [1.0, 1e-1, 1e-2][k % 3];
+            let v =
+                Matrix3::from_fn(|i, j| unit() * if j == 0 { 1.0 } else { scale * (i + 1) as f64 });
+            let cov = v * v.transpose();
+            let Some(got) = closed_form_eigen(Vector3::zeros(), cov) else {
+                continue;
+            };
+            checked += 1;
+            let want = sorted_eigen(Vector3::zeros(), cov);
+            for i in 0..3 {
+                assert!((got.lambda[i] - want.lambda[i]).abs() < 1e-8 * want.lambda[0]);
+                // the axis error is about the eigenvalue error over the gap to the others
+                let gap = (0..3)
+                    .filter(|&j| j != i)
+                    .map(|j| (want.lambda[i] - want.lambda[j]).abs())
+                    .fold(f64::INFINITY, f64::min);
+                let tol = 1e-9 + 1e-7 * want.lambda[0] / gap;
+                let cos = got.axes[i].dot(&want.axes[i]).abs();
+                assert!(
+                    1.0 - cos < tol,
+                    "k {k} axis {i}: cos {cos}, tol {tol}, {cov:?}"
+                );
+            }
+        }
+        assert!(checked > 2900, "only {checked} matrices had a closed form");
+        // repeated eigenvalues: no closed form, scatter() falls back to nalgebra
+        assert!(closed_form_eigen(Vector3::zeros(), Matrix3::identity()).is_none());
+        let disc = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1e-4));
+        assert!(closed_form_eigen(Vector3::zeros(), disc).is_none());
+        let pts = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 1.0, 0.0],
+        ];
+        let s = scatter(pts.iter().map(|p| Vector3::new(p[0], p[1], p[2]))).unwrap();
+        assert!((s.axes[2].z.abs() - 1.0).abs() < 1e-12, "{s:?}");
     }
 
     #[test]

@@ -198,7 +198,7 @@ impl LocalMap {
         max_dist_m: f64,
         scratch: &mut Vec<Neighbour>,
     ) -> Option<EdgeMatch> {
-        let (pts, reach_m) = neighbours(
+        let reach_m = neighbours(
             &self.edge_index,
             &self.edges,
             p_w,
@@ -206,13 +206,13 @@ impl LocalMap {
             max_dist_m,
             scratch,
         )?;
-        let s = scatter(pts.iter().copied())?;
+        let pts = found(&self.edges, scratch);
+        let s = scatter(pts.clone())?;
         if s.lambda[0] <= self.params.edge_line_ratio * s.lambda[1] {
             return None;
         }
         let d = s.axes[0];
         let max_dev = pts
-            .iter()
             .map(|p| {
                 let v = p - s.centroid;
                 (v - d * v.dot(&d)).norm()
@@ -232,7 +232,7 @@ impl LocalMap {
         max_dist_m: f64,
         scratch: &mut Vec<Neighbour>,
     ) -> Option<PlaneMatch> {
-        let (pts, reach_m) = neighbours(
+        let reach_m = neighbours(
             &self.plane_index,
             &self.planes,
             p_w,
@@ -240,13 +240,13 @@ impl LocalMap {
             max_dist_m,
             scratch,
         )?;
-        let s = scatter(pts.iter().copied())?;
+        let pts = found(&self.planes, scratch);
+        let s = scatter(pts.clone())?;
         if s.lambda[1] <= self.params.plane_min_spread_ratio * s.lambda[0] {
             return None;
         }
         let normal = s.axes[2];
         let max_dev = pts
-            .iter()
             .map(|p| (p - s.centroid).dot(&normal).abs())
             .fold(0.0, f64::max);
         (max_dev <= self.params.plane_max_deviation_m).then_some(PlaneMatch {
@@ -258,7 +258,8 @@ impl LocalMap {
 }
 
 /// The `k` nearest points if there are `k` (at least 3) and the farthest is within
-/// `max_dist_m`, and the distance to the farthest.
+/// `max_dist_m`: returns the distance to the farthest; the points are `scratch`'s indices into
+/// `pts` (all valid). No allocation: this runs for every feature point of every iteration.
 fn neighbours(
     index: &KnnIndex,
     pts: &[[f64; 3]],
@@ -266,19 +267,28 @@ fn neighbours(
     k: usize,
     max_dist_m: f64,
     scratch: &mut Vec<Neighbour>,
-) -> Option<(Vec<Vector3<f64>>, f64)> {
+) -> Option<f64> {
     let k = k.max(3);
     index.nearest_within(&[q.x, q.y, q.z], k, max_dist_m * max_dist_m, scratch);
     let last = scratch.last()?;
-    if scratch.len() < k || last.dist2 > max_dist_m * max_dist_m {
+    if scratch.len() < k
+        || last.dist2 > max_dist_m * max_dist_m
+        || scratch.iter().any(|n| n.index >= pts.len())
+    {
         return None;
     }
-    let reach_m = last.dist2.sqrt();
-    let found: Option<Vec<Vector3<f64>>> = scratch
+    Some(last.dist2.sqrt())
+}
+
+/// The points `neighbours` found.
+fn found<'a>(
+    pts: &'a [[f64; 3]],
+    scratch: &'a [Neighbour],
+) -> impl Iterator<Item = Vector3<f64>> + Clone + 'a {
+    scratch
         .iter()
-        .map(|n| pts.get(n.index).map(|a| Vector3::new(a[0], a[1], a[2])))
-        .collect();
-    found.map(|f| (f, reach_m))
+        .filter_map(|n| pts.get(n.index))
+        .map(|a| Vector3::new(a[0], a[1], a[2]))
 }
 
 #[cfg(test)]

@@ -169,6 +169,9 @@ pub struct InputDigest {
     pub blake3: String,
 }
 
+/// Bytes per read of [`input_digest`].
+const DIGEST_BUFFER_BYTES: usize = 128 << 10;
+
 /// Size and BLAKE3 digest of the input: the file, or every file of a bag folder in name order
 /// (BLAKE3 rather than SHA-256: about 10x less CPU on machines without SHA instructions, where
 /// hashing a 0.5 GB bag cost as much as 2 ms per sweep). One thread: `mmslam run` computes it on
@@ -189,7 +192,9 @@ pub fn input_digest(path: &Path) -> Result<InputDigest> {
     }
     let mut hasher = blake3::Hasher::new();
     let mut bytes = 0u64;
-    let mut buf = vec![0u8; 8 << 20];
+    // A buffer that stays in the L2 cache: with 8 MiB the kernel's copy and the hash each went
+    // through memory, and reading the 662 MB office bag cost 0.83 s CPU instead of 0.35 s.
+    let mut buf = vec![0u8; DIGEST_BUFFER_BYTES];
     for f in &files {
         let mut file = std::fs::File::open(f).map_err(|e| Error::io(f, e))?;
         loop {
@@ -224,8 +229,8 @@ mod tests {
             d.blake3,
             "af1349b9f5f9a1a6a0404dea36dcc9499bcb25c9adc112b7cc9a93cae41f3262"
         );
-        // Larger than one 8 MB read, not a multiple of it: the digest over chunked reads
-        // equals the one-shot hash.
+        // Many reads, not a multiple of the buffer: the digest over chunked reads equals the
+        // one-shot hash.
         let data: Vec<u8> = (0..(9u32 << 20) + 12345)
             .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
             .collect();
