@@ -55,7 +55,7 @@ impl Config {
 
     /// Range checks that serde cannot express.
     pub fn validate(&self) -> Result<()> {
-        let positive = [
+        let mut positive = vec![
             ("sync.max_latency_s", self.sync.max_latency_s),
             ("sync.nominal_sweep_s", self.sync.nominal_sweep_s),
             ("sync.dropout_s", self.sync.dropout_s),
@@ -82,7 +82,6 @@ impl Config {
             ("graph.loop_sigma_rot_rad", self.graph.loop_sigma_rot_rad),
             ("graph.loop_sigma_trans_m", self.graph.loop_sigma_trans_m),
             ("window.max_corr_dist_m", self.window.max_corr_dist_m),
-            ("window.lidar_sigma_m", self.window.lidar_sigma_m),
             ("window.lidar_huber_sigmas", self.window.lidar_huber_sigmas),
             ("window.lidar_gate_sigmas", self.window.lidar_gate_sigmas),
             ("window.lidar_gate_min_m", self.window.lidar_gate_min_m),
@@ -107,6 +106,9 @@ impl Config {
                 self.window.first_accel_bias_sigma_m_s2,
             ),
         ];
+        if let Some(v) = self.window.lidar_sigma_m {
+            positive.push(("window.lidar_sigma_m", v));
+        }
         let bearing = self.window.lidar_bearing_sigma_rad;
         if !(bearing.is_finite() && bearing >= 0.0) {
             return Err(Error::Config(format!(

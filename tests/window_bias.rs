@@ -47,7 +47,7 @@ fn window_biases_converge_within_two_sigma_on_the_office() {
     };
     let mut config = Config::default();
     config.odometry.mode = OdometryMode::Window;
-    config.window.lidar_sigma_m = 0.05;
+    config.window.lidar_sigma_m = Some(0.05);
     let rig = Rig::load(&dir.join("rig.toml")).unwrap();
     let mut rep = Reporter::new();
     let bag = dir.join("office.bag");

@@ -149,7 +149,7 @@ fn params(size: usize) -> WindowParams {
         size,
         first_gyro_bias_sigma_rad_s: 0.02,
         first_accel_bias_sigma_m_s2: 0.5,
-        lidar_sigma_m: 0.01,
+        lidar_sigma_m: Some(0.01),
         ..WindowParams::default()
     }
 }
@@ -164,6 +164,7 @@ fn run(size: usize) -> (ImuState, WindowReport) {
         &LocalMapParams::default(),
         gravity_world(9.80665),
         NOISE,
+        Vec::new(),
     );
     let empty = LocalMap::new(&LocalMapParams::default());
     let mut last = None;
@@ -261,6 +262,7 @@ fn sweep_between_keyframes_follows_lidar_when_the_keyframe_velocity_is_uncertain
         &LocalMapParams::default(),
         gravity_world(9.80665),
         NOISE,
+        Vec::new(),
     );
     let v_error = Vector3::new(0.05, 0.0, 0.0);
     let initial = ImuState {

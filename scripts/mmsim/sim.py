@@ -266,7 +266,7 @@ def run(cfg: Config):
         for i in range(0, n_imu, step):
             f.write(f"{_fmt_ns(BASE_NS + int(t_imu_ns_rel[i]))},{bg[i,0]:.9e},{bg[i,1]:.9e},{bg[i,2]:.9e},"
                     f"{ba[i,0]:.9e},{ba[i,1]:.9e},{ba[i,2]:.9e}\n")
-    write_rig(out / "rig.toml", rig, imu)
+    write_rig(out / "rig.toml", rig, imu, vlp.range_sigma, lvx.range_sigma)
 
     wall = time.time() - t_wall0
     meta = dict(
@@ -319,7 +319,7 @@ def run(cfg: Config):
     return meta
 
 
-def write_rig(path, rig: Rig, imu: ImuModel):
+def write_rig(path, rig: Rig, imu: ImuModel, velodyne_range_sigma: float, livox_range_sigma: float):
     qv = quat_from_rot(rig.R_bv[None])[0]
     ql = quat_from_rot(rig.R_bl[None])[0]
 
@@ -346,11 +346,13 @@ topic = "/velodyne_points"
 kind = "spinning"
 time_offset_s = {rig.velodyne_offset_s!r}
 body_from_sensor = {{ translation = {v(rig.t_bv)}, rotation_xyzw = {v(qv)} }}
+range_sigma_m = {float(velodyne_range_sigma)!r}
 
 [sensors.livox]
 topic = "/livox/lidar"
 kind = "solid_state"
 time_offset_s = {rig.livox_offset_s!r}
 body_from_sensor = {{ translation = {v(rig.t_bl)}, rotation_xyzw = {v(ql)} }}
+range_sigma_m = {float(livox_range_sigma)!r}
 """
     Path(path).write_text(txt)

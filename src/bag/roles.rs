@@ -308,6 +308,7 @@ fn fallback_rig(source: &dyn MessageSource, dets: &[Detection], o: &RoleOverride
                 kind,
                 time_offset_s: 0.0,
                 body_from_lidar: Pose::identity(),
+                range_sigma_m: kind.default_range_sigma_m(),
             })
         })
         .collect::<Result<Vec<_>>>()?;

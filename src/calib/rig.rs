@@ -46,6 +46,18 @@ pub enum LidarKind {
     SolidState,
 }
 
+impl LidarKind {
+    /// Range noise (1 sigma, m) of a LiDAR whose rig entry gives no `range_sigma_m`: the
+    /// datasheet accuracy of the sensors mmslam was built for, Velodyne VLP-16 (+-3 cm) and
+    /// Livox Horizon (+-2 cm); the simulator uses the same.
+    pub fn default_range_sigma_m(self) -> f64 {
+        match self {
+            LidarKind::Spinning => 0.03,
+            LidarKind::SolidState => 0.02,
+        }
+    }
+}
+
 /// Unit of the IMU's `linear_acceleration`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum AccelUnit {
@@ -92,6 +104,10 @@ pub struct LidarCalib {
     pub kind: LidarKind,
     pub time_offset_s: f64,
     pub body_from_lidar: Pose,
+    /// Range noise of one return, 1 sigma (m): the rig's `range_sigma_m`, else
+    /// [`LidarKind::default_range_sigma_m`]. The sliding window weighs this sensor's point
+    /// residuals by it (`odometry::window`).
+    pub range_sigma_m: f64,
 }
 
 /// The validated rig. LiDARs are ordered by name, so `SensorId`s are stable.
@@ -131,6 +147,7 @@ struct SensorEntry {
     gyro_random_walk: Option<f64>,
     accel_random_walk: Option<f64>,
     rate_hz: Option<f64>,
+    range_sigma_m: Option<f64>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -171,6 +188,11 @@ impl Rig {
             }
             match e.kind {
                 SensorKindEntry::Imu => {
+                    if e.range_sigma_m.is_some() {
+                        return Err(Error::Calib(format!(
+                            "sensors.{name}.range_sigma_m: only a LiDAR has a range noise"
+                        )));
+                    }
                     if imu.is_some() {
                         return Err(Error::Calib(format!(
                             "sensors.{name}: a second IMU; mmslam uses exactly one IMU as the body frame"
@@ -186,6 +208,14 @@ impl Rig {
                     };
                     let id = u8::try_from(lidars.len())
                         .map_err(|_| Error::Calib("more than 255 LiDARs".into()))?;
+                    let range_sigma_m = e
+                        .range_sigma_m
+                        .unwrap_or_else(|| kind.default_range_sigma_m());
+                    if !(range_sigma_m > 0.0 && range_sigma_m < 1.0) {
+                        return Err(Error::Calib(format!(
+                            "sensors.{name}.range_sigma_m = {range_sigma_m} is not a plausible range noise (0 < sigma < 1 m)"
+                        )));
+                    }
                     lidars.push(LidarCalib {
                         id: SensorId(id),
                         name,
@@ -193,6 +223,7 @@ impl Rig {
                         kind,
                         time_offset_s: e.time_offset_s,
                         body_from_lidar: pose,
+                        range_sigma_m,
                     });
                 }
             }
@@ -251,6 +282,7 @@ impl Rig {
                 LidarKind::SolidState => "solid_state",
             };
             write_common(&mut s, &l.topic, kind, l.time_offset_s, &l.body_from_lidar);
+            let _ = writeln!(s, "range_sigma_m = {:?}", l.range_sigma_m);
         }
         s
     }
@@ -370,6 +402,49 @@ body_from_sensor = { translation = [0.05512, 0.02226, -0.0297], rotation_xyzw = 
         assert_eq!(rig.imu.as_ref().map(|i| i.accel_unit), Some(AccelUnit::G));
         let again = Rig::from_toml_str(&rig.to_toml_string()).expect("written rig parses");
         assert_eq!(rig, again);
+    }
+
+    /// The range noise defaults by kind, can be set per LiDAR, survives a write, and is
+    /// checked.
+    #[test]
+    fn range_sigma_defaults_by_kind_and_is_validated() {
+        let rig = Rig::from_toml_str(EXAMPLE).expect("example parses");
+        assert_eq!(
+            rig.lidars[0].range_sigma_m, 0.02,
+            "livox: solid-state default"
+        );
+        assert_eq!(
+            rig.lidars[1].range_sigma_m, 0.03,
+            "velodyne: spinning default"
+        );
+        let set = EXAMPLE.replace(
+            "time_offset_s = 0.023",
+            "time_offset_s = 0.023\nrange_sigma_m = 0.015",
+        );
+        let rig = Rig::from_toml_str(&set).expect("range_sigma_m parses");
+        assert_eq!(rig.lidars[1].range_sigma_m, 0.015);
+        let again = Rig::from_toml_str(&rig.to_toml_string()).expect("written rig parses");
+        assert_eq!(again.lidars[1].range_sigma_m, 0.015);
+        for bad in ["0.0", "-0.01", "2.0", "nan"] {
+            let text = EXAMPLE.replace(
+                "time_offset_s = 0.023",
+                &format!("time_offset_s = 0.023\nrange_sigma_m = {bad}"),
+            );
+            let err = Rig::from_toml_str(&text).expect_err(bad);
+            assert!(
+                err.to_string().contains("sensors.velodyne.range_sigma_m"),
+                "{err}"
+            );
+        }
+        let on_imu = EXAMPLE.replace(
+            "accel_unit = \"g\"",
+            "accel_unit = \"g\"\nrange_sigma_m = 0.01",
+        );
+        let err = Rig::from_toml_str(&on_imu).expect_err("IMU with a range noise");
+        assert!(
+            err.to_string().contains("sensors.imu.range_sigma_m"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -142,8 +142,8 @@ pub struct SpinningParams {
     pub edge_max_cos: f64,
     /// Max |cos| between a local direction and the beam (0.966: incidence of at least 15 degrees).
     pub grazing_max_cos: f64,
-    /// Range noise, 1 sigma (m; VLP-16 about 3 cm): "straight" allows 1.5 sigma of RMS
-    /// deviation from a line, "bent" needs more than 2 sigma.
+    /// Range noise, 1 sigma (m; `LidarKind::default_range_sigma_m`, a VLP-16's 3 cm):
+    /// "straight" allows 1.5 sigma of RMS deviation from a line, "bent" needs more than 2 sigma.
     pub noise_m: f64,
     pub occlusion_margin: usize,
     pub sectors: usize,
@@ -174,7 +174,7 @@ impl Default for SpinningParams {
             edge_min_ratio: 0.02,
             edge_max_cos: 0.866,
             grazing_max_cos: 0.966,
-            noise_m: 0.03,
+            noise_m: LidarKind::Spinning.default_range_sigma_m(),
             occlusion_margin: 3,
             sectors: 6,
             max_edges_per_sector: 20,
@@ -239,7 +239,7 @@ impl Default for SolidStateParams {
             edge_min_ratio: 0.02,
             edge_max_cos: 0.866,
             grazing_max_cos: 0.966,
-            noise_m: 0.02,
+            noise_m: LidarKind::SolidState.default_range_sigma_m(),
             occlusion_margin: 3,
             sectors: 40,
             max_edges_per_sector: 10,

@@ -14,6 +14,8 @@
 //! correspondence search.
 //!
 //! Noise per point ([`LidarNoise`]): `sigma^2 = sigma_m^2 + (bearing_sigma_rad * r)^2 * g`, with
+//! `sigma_m` the range noise of the point's own sensor ([`Correspondence`] carries it: a fused
+//! window weighs a VLP-16's points by its 3 cm and a Horizon's by its 2 cm),
 //! `r` the point's range from the body origin (the sensors sit a few centimetres from it) and
 //! `g` the share of a bearing error that lies along the residual: `1 - (b . n)^2` for a plane
 //! (`b` the beam, `n` the normal; zero for a wall seen head-on, one at grazing incidence) and
@@ -32,6 +34,7 @@
 //!   does not).
 
 use super::local_map::LocalMap;
+use crate::calib::SensorId;
 use crate::features::FeaturePoint;
 use crate::geom::Pose;
 use crate::geom::lie::hat;
@@ -49,6 +52,8 @@ pub enum Correspondence {
         point_body: Vector3<f64>,
         centroid: Vector3<f64>,
         normal: Vector3<f64>,
+        /// Range noise of the point's sensor, 1 sigma (m).
+        sigma_m: f64,
     },
     /// Body point against the world line through `point` along unit `direction`;
     /// `spread_m` is the edge point's own sampling uncertainty (`FeaturePoint::spread_m`).
@@ -57,6 +62,8 @@ pub enum Correspondence {
         point: Vector3<f64>,
         direction: Vector3<f64>,
         spread_m: f64,
+        /// Range noise of the point's sensor, 1 sigma (m).
+        sigma_m: f64,
     },
 }
 
@@ -80,6 +87,14 @@ impl Correspondence {
         match self {
             Correspondence::Plane { normal, .. } => 1.0 - beam.dot(normal).powi(2),
             Correspondence::Line { direction, .. } => 0.5 * (1.0 + beam.dot(direction).powi(2)),
+        }
+    }
+
+    fn sigma_m(&self) -> f64 {
+        match self {
+            Correspondence::Plane { sigma_m, .. } | Correspondence::Line { sigma_m, .. } => {
+                *sigma_m
+            }
         }
     }
 
@@ -130,13 +145,15 @@ impl Correspondence {
 }
 
 /// Finds the correspondences of a frame's features at `world_from_body` (fixed chunks in
-/// parallel, collected in order: deterministic for any thread count).
+/// parallel, collected in order: deterministic for any thread count); `sigma_m` gives each
+/// point's range noise from its sensor.
 pub fn find_correspondences(
     edges: &[FeaturePoint],
     planes: &[FeaturePoint],
     map: &LocalMap,
     world_from_body: &Pose,
     max_dist_m: f64,
+    sigma_m: &(dyn Fn(SensorId) -> f64 + Sync),
 ) -> Vec<Correspondence> {
     const CHUNK: usize = 256;
     let edge_parts: Vec<Vec<Correspondence>> = edges
@@ -152,6 +169,7 @@ pub fn find_correspondences(
                         point: m.point,
                         direction: m.direction,
                         spread_m: f64::from(f.spread_m),
+                        sigma_m: sigma_m(f.sensor),
                     })
                 })
                 .collect()
@@ -169,6 +187,7 @@ pub fn find_correspondences(
                         point_body: f.xyz,
                         centroid: m.centroid,
                         normal: m.normal,
+                        sigma_m: sigma_m(f.sensor),
                     })
                 })
                 .collect()
@@ -218,8 +237,6 @@ pub fn gate_correspondences(
 /// Noise model of one point residual (module docs).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LidarNoise {
-    /// Standard deviation of a residual at zero range (m).
-    pub sigma_m: f64,
     /// Attitude uncertainty that grows with range across the beam (rad); 0 for a constant sigma.
     pub bearing_sigma_rad: f64,
     /// Add each edge point's sampling spread (`Correspondence::Line::spread_m`) to its variance.
@@ -233,7 +250,7 @@ impl LidarNoise {
             Correspondence::Line { spread_m, .. } if self.edge_spread => *spread_m,
             _ => 0.0,
         };
-        let var = self.sigma_m.powi(2)
+        let var = m.sigma_m().powi(2)
             + across_m.powi(2) * m.bearing_gain(world_from_body)
             + spread_m.powi(2);
         1.0 / var.sqrt()
@@ -252,8 +269,8 @@ pub struct KeyframeLidarFactor {
 }
 
 impl KeyframeLidarFactor {
-    /// `None` without correspondences, with a non-positive `noise.sigma_m` or a negative
-    /// `noise.bearing_sigma_rad`. The per-point weights are evaluated at `world_from_body`.
+    /// `None` without correspondences, with a match whose `sigma_m` is not positive or a
+    /// negative `noise.bearing_sigma_rad`. The per-point weights are evaluated at `world_from_body`.
     pub fn new(
         pose: VarId,
         matches: Vec<Correspondence>,
@@ -262,8 +279,9 @@ impl KeyframeLidarFactor {
         loss: Loss,
     ) -> Option<KeyframeLidarFactor> {
         let ok = !matches.is_empty()
-            && noise.sigma_m.is_finite()
-            && noise.sigma_m > 0.0
+            && matches
+                .iter()
+                .all(|m| m.sigma_m().is_finite() && m.sigma_m() > 0.0)
             && noise.bearing_sigma_rad.is_finite()
             && noise.bearing_sigma_rad >= 0.0;
         let rows = matches.iter().map(Correspondence::rows).sum();
@@ -359,16 +377,17 @@ mod tests {
                 point_body: Vector3::new(2.0, -1.0, 0.5),
                 centroid: Vector3::new(3.0, 0.0, 0.0),
                 normal: Vector3::new(1.0, 0.2, -0.1).normalize(),
+                sigma_m: 0.05,
             },
             Correspondence::Line {
                 point_body: Vector3::new(-1.0, 4.0, 1.0),
                 point: Vector3::new(0.0, 3.0, 0.0),
                 direction: Vector3::new(0.1, 0.3, 1.0).normalize(),
                 spread_m: 0.0,
+                sigma_m: 0.05,
             },
         ];
         let noise = LidarNoise {
-            sigma_m: 0.05,
             bearing_sigma_rad: 0.002,
             edge_spread: false,
         };
@@ -382,22 +401,29 @@ mod tests {
     #[test]
     fn noise_grows_with_range_across_the_beam_only() {
         let noise = LidarNoise {
-            sigma_m: 0.02,
             bearing_sigma_rad: 0.002,
             edge_spread: false,
         };
         let at = Pose::identity();
-        let head_on = Correspondence::Plane {
+        // a plane point 10 m ahead, its normal and its sensor's range noise
+        let plane_ahead = |normal: Vector3<f64>, sigma_m: f64| Correspondence::Plane {
             point_body: Vector3::new(10.0, 0.0, 0.0),
             centroid: Vector3::new(10.0, 0.0, 0.0),
-            normal: Vector3::x(),
+            normal,
+            sigma_m,
         };
-        let grazing = Correspondence::Plane {
-            point_body: Vector3::new(10.0, 0.0, 0.0),
-            centroid: Vector3::new(10.0, 0.0, 0.0),
-            normal: Vector3::z(),
-        };
+        let head_on = plane_ahead(Vector3::x(), 0.02);
+        let grazing = plane_ahead(Vector3::z(), 0.02);
         assert!((1.0 / noise.inv_sigma(&head_on, &at) - 0.02).abs() < 1e-12);
+        // Each match keeps its own sensor's range noise (a VLP-16 point beside a Horizon's).
+        let spinning = plane_ahead(Vector3::x(), 0.03);
+        assert!((1.0 / noise.inv_sigma(&spinning, &at) - 0.03).abs() < 1e-12);
+        let no_noise = plane_ahead(Vector3::x(), 0.0);
+        let huber = Loss::Huber { delta: 3.0 };
+        assert!(
+            KeyframeLidarFactor::new(VarId(0), vec![head_on, no_noise], noise, &at, huber)
+                .is_none()
+        );
         let expect = (0.02f64.powi(2) + 0.02f64.powi(2)).sqrt();
         assert!((1.0 / noise.inv_sigma(&grazing, &at) - expect).abs() < 1e-12);
         // The weights follow the pose: yawed by 90 degrees the head-on wall is grazing.
@@ -413,6 +439,7 @@ mod tests {
             point: Vector3::zeros(),
             direction: Vector3::x(),
             spread_m: 0.0,
+            sigma_m: 0.02,
         };
         assert!((1.0 / noise.inv_sigma(&along, &at) - expect).abs() < 1e-12);
         let constant = LidarNoise {
@@ -426,6 +453,7 @@ mod tests {
             point: Vector3::zeros(),
             direction: Vector3::x(),
             spread_m: 0.03,
+            sigma_m: 0.02,
         };
         assert_eq!(1.0 / constant.inv_sigma(&spread, &at), 0.02);
         let with_spread = LidarNoise {
@@ -467,6 +495,7 @@ mod tests {
             point_body: Vector3::new(x, 0.0, 0.0),
             centroid: Vector3::zeros(),
             normal: Vector3::x(),
+            sigma_m: 0.02,
         };
         // Distances 0.01, -0.02, 0.015, 0.5 (outlier), 0.012 and a line at 0.3 m.
         let line = Correspondence::Line {
@@ -474,6 +503,7 @@ mod tests {
             point: Vector3::zeros(),
             direction: Vector3::z(),
             spread_m: 0.0,
+            sigma_m: 0.02,
         };
         let all = vec![
             plane(0.01),

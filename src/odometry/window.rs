@@ -7,7 +7,9 @@
 //! - bias random-walk factors ([`BiasRandomWalkFactor`]),
 //! - one [`KeyframeLidarFactor`] per keyframe (its merged edges and planes against the map,
 //!   correspondences re-found `rematch_rounds` times per solve at the current estimates and
-//!   outlier-gated as in scan-to-map, `lidar_gate_sigmas`),
+//!   outlier-gated as in scan-to-map, `lidar_gate_sigmas`), each point weighted by its own
+//!   sensor's range noise (the rig's `range_sigma_m`: a fused window does not weigh a VLP-16's
+//!   3 cm points like a Horizon's 2 cm ones),
 //! - the prior left by marginalizing the oldest keyframe (Schur complement, first-estimate
 //!   Jacobians: [`MarginalPriorFactor`] keeps its linearization point), or, while the first
 //!   keyframe is still in the window, priors on its pose (gauge), velocity (the start is still)
@@ -35,7 +37,7 @@ use super::lidar_factors::{
     KeyframeLidarFactor, LidarNoise, find_correspondences, gate_correspondences,
 };
 use super::local_map::{LocalMap, LocalMapParams};
-use crate::calib::ImuNoise;
+use crate::calib::{ImuNoise, LidarKind, SensorId};
 use crate::error::{Error, Result};
 use crate::features::FeaturePoint;
 use crate::imu::{ImuMeasurement, ImuState, PreintParams, Preintegration};
@@ -100,11 +102,13 @@ pub struct WindowParams {
     pub lm_iterations: usize,
     /// Correspondence search distance (m); the keyframe estimate is already scan-to-map refined.
     pub max_corr_dist_m: f64,
-    /// Standard deviation of one point-to-plane / point-to-line residual (m), at zero range.
-    pub lidar_sigma_m: f64,
+    /// Standard deviation of one point-to-plane / point-to-line residual at zero range (m), the
+    /// same for every sensor; unset (the default), each point has its own sensor's range noise
+    /// (the rig's `range_sigma_m`, `calib::LidarCalib`).
+    pub lidar_sigma_m: Option<f64>,
     /// Attitude uncertainty that adds `lidar_bearing_sigma_rad x range` across the beam to a
     /// point's sigma, in the share that lies along its residual (`lidar_factors::LidarNoise`):
-    /// far points at grazing incidence weigh less. 0 gives the constant `lidar_sigma_m`.
+    /// far points at grazing incidence weigh less. 0 gives a constant sigma per sensor.
     pub lidar_bearing_sigma_rad: f64,
     /// Add each edge point's sampling uncertainty along its channel (`FeaturePoint::spread_m`,
     /// a fraction of the point spacing, so it grows with range) to its variance: far breaks
@@ -146,7 +150,7 @@ impl Default for WindowParams {
             rematch_rounds: 2,
             lm_iterations: 4,
             max_corr_dist_m: 1.0,
-            lidar_sigma_m: 0.02,
+            lidar_sigma_m: None,
             lidar_bearing_sigma_rad: 0.0,
             lidar_edge_spread: false,
             lidar_huber_sigmas: 3.0,
@@ -207,6 +211,8 @@ pub struct SlidingWindow {
     gravity: Vector3<f64>,
     gravity_initial: Vector3<f64>,
     noise: ImuNoise,
+    /// Range noise of each LiDAR, by `SensorId` (m).
+    range_sigma_m: Vec<f64>,
     keyframes: VecDeque<Keyframe>,
     /// `links[i]` preintegrates from `keyframes[i]` to `keyframes[i + 1]`.
     links: VecDeque<Preintegration>,
@@ -233,14 +239,17 @@ fn bias_id(seq: u64) -> VarId {
 const GRAVITY_ID: VarId = VarId(u64::MAX);
 
 impl SlidingWindow {
+    /// `range_sigma_m[id]`: the range noise of LiDAR `SensorId(id)` (`calib::LidarCalib`).
     pub fn new(
         params: &WindowParams,
         map: &LocalMapParams,
         gravity: Vector3<f64>,
         noise: ImuNoise,
+        range_sigma_m: Vec<f64>,
     ) -> SlidingWindow {
         SlidingWindow {
             params: params.clone(),
+            range_sigma_m,
             gravity,
             gravity_initial: gravity,
             noise,
@@ -619,12 +628,21 @@ impl SlidingWindow {
         let loss = Loss::Huber {
             delta: w.lidar_huber_sigmas,
         };
-        let found = find_correspondences(edges, planes, map, pose, w.max_corr_dist_m);
+        let sigma_m = |id: SensorId| {
+            w.lidar_sigma_m.unwrap_or_else(|| {
+                // (an id outside the rig is not produced by the pipeline: the larger default)
+                let fallback = LidarKind::Spinning.default_range_sigma_m();
+                self.range_sigma_m
+                    .get(usize::from(id.0))
+                    .copied()
+                    .unwrap_or(fallback)
+            })
+        };
+        let found = find_correspondences(edges, planes, map, pose, w.max_corr_dist_m, &sigma_m);
         let total = found.len();
         let m = gate_correspondences(found, pose, w.lidar_gate_sigmas, w.lidar_gate_min_m);
         let n = m.len();
         let noise = LidarNoise {
-            sigma_m: w.lidar_sigma_m,
             bearing_sigma_rad: w.lidar_bearing_sigma_rad,
             edge_spread: w.lidar_edge_spread,
         };

@@ -239,7 +239,10 @@ impl<'a> Pipeline<'a> {
         let window = motion
             .imu_model()
             .filter(|_| config.odometry.mode == OdometryMode::Window)
-            .map(|(g, noise)| SlidingWindow::new(&config.window, &config.local_map, g, noise));
+            .map(|(g, noise)| {
+                let range_sigma_m = rig.lidars.iter().map(|l| l.range_sigma_m).collect();
+                SlidingWindow::new(&config.window, &config.local_map, g, noise, range_sigma_m)
+            });
         Pipeline {
             config,
             motion,

@@ -262,6 +262,7 @@ pub fn rig(body_from_velodyne: Pose) -> Rig {
                 kind: LidarKind::SolidState,
                 time_offset_s: 0.0,
                 body_from_lidar: body_from_livox(),
+                range_sigma_m: LidarKind::SolidState.default_range_sigma_m(),
             },
             LidarCalib {
                 id: SensorId(1),
@@ -270,6 +271,7 @@ pub fn rig(body_from_velodyne: Pose) -> Rig {
                 kind: LidarKind::Spinning,
                 time_offset_s: 0.0,
                 body_from_lidar: body_from_velodyne,
+                range_sigma_m: LidarKind::Spinning.default_range_sigma_m(),
             },
         ],
     }
