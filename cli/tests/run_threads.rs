@@ -31,6 +31,14 @@ fn outputs(dir: &Path, threads: &str, config: &Path) -> Vec<(String, Vec<u8>)> {
         let bytes = std::fs::read(dir.join(name)).unwrap();
         let bytes = if name == "run.json" {
             let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+            // Every stage is timed, the output stage (maps, map quality, report) included.
+            let stages = &v["timings"]["stages_s"];
+            for stage in [
+                "decode", "sync", "deskew", "features", "merge", "odometry", "output",
+            ] {
+                let s = stages[format!("{stage}_s")].as_f64();
+                assert!(s.is_some_and(|s| s > 0.0), "{stage}: {stages}");
+            }
             v.as_object_mut().unwrap().remove("timings");
             serde_json::to_vec(&v).unwrap()
         } else {

@@ -8,6 +8,7 @@
 use crate::bag::MessageSource;
 use crate::config::Config;
 use crate::error::{Error, Result};
+use crate::pipeline::report::{StageTimings, Stopwatch};
 use crate::pipeline::{RunOptions, RunOutput};
 use crate::report::Reporter;
 use serde_json::json;
@@ -29,6 +30,7 @@ pub struct RunContext<'a> {
 
 /// Writes all outputs; returns the paths written.
 pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result<Vec<PathBuf>> {
+    let mut clock = Stopwatch::start();
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let traj = dir.join("trajectory.tum");
     super::tum::write(&traj, &output.trajectory)?;
@@ -68,7 +70,8 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
         message: e.to_string(),
     })?;
     if ctx.with_timings {
-        doc["timings"] = timings_json(output);
+        // The output stage so far: map rendering, map files, map quality, the run report.
+        doc["timings"] = timings_json(output, clock.lap());
     }
     let text = serde_json::to_string_pretty(&doc).map_err(|e| Error::Output {
         path: report.clone(),
@@ -143,8 +146,13 @@ fn run_json(
     }))
 }
 
-fn timings_json(output: &RunOutput) -> serde_json::Value {
-    let t = &output.timings;
+/// Stage times and rates of the run; `output_s` is the output stage (after the run, on the
+/// main thread, so not in `wall_s`, which the per-sweep rates use).
+fn timings_json(output: &RunOutput, output_s: f64) -> serde_json::Value {
+    let t = StageTimings {
+        output_s,
+        ..output.timings
+    };
     let busy = t.busy_s();
     let n = output.frames.len().max(1) as f64;
     let span = match (output.trajectory.first(), output.trajectory.last()) {
@@ -153,7 +161,7 @@ fn timings_json(output: &RunOutput) -> serde_json::Value {
     };
     let wall = output.wall_s;
     json!({
-        "stages_s": t,
+        "stages_s": &t,
         "total_s": busy,
         "wall_s": wall,
         "ms_per_sweep": wall * 1e3 / n,
