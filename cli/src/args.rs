@@ -65,7 +65,11 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             action: ConfigAction::PrintDefault,
         } => {
             let text = mmslam::config::Config::default().to_toml_string()?;
-            println!("# mmslam default configuration: every key, with its default value\n");
+            println!(
+                "# mmslam default configuration: every key that has a default value; not listed, as\n\
+                 # it is unset by default: [window] lidar_sigma_m (each sensor's range noise from the\n\
+                 # rig; set, one sigma in metres for all)\n"
+            );
             print!("{text}");
             Ok(ExitCode::SUCCESS)
         }

@@ -21,7 +21,7 @@ pub struct RunArgs {
     /// detected and identity extrinsics are assumed (a warning says so).
     #[arg(long)]
     pub rig: Option<PathBuf>,
-    /// Configuration file (`mmslam config print-default` shows every key).
+    /// Configuration file (`mmslam config print-default` shows every key with a default).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Comma-separated rig names of the LiDARs to use (default: all), e.g. `velodyne`.
