@@ -29,20 +29,49 @@ const BANDS: usize = 4;
 struct Moments {
     n: u32,
     s1: Vector3<f64>,
-    s2: Matrix3<f64>,
+    /// The distinct entries of `sum p p^T`: xx, xy, xz, yy, yz, zz.
+    s2: [f64; 6],
 }
 
 impl Moments {
     fn add_point(&mut self, p: &Vector3<f64>) {
         self.n += 1;
         self.s1 += p;
-        self.s2 += p * p.transpose();
+        let [x, y, z] = [p.x, p.y, p.z];
+        for (s, v) in self
+            .s2
+            .iter_mut()
+            .zip([x * x, x * y, x * z, y * y, y * z, z * z])
+        {
+            *s += v;
+        }
     }
 
     fn add(&mut self, o: &Moments) {
         self.n += o.n;
         self.s1 += o.s1;
-        self.s2 += o.s2;
+        for (s, v) in self.s2.iter_mut().zip(o.s2) {
+            *s += v;
+        }
+    }
+
+    /// `E[p p^T] - E[p] E[p]^T` (`n > 0`).
+    fn scatter(&self) -> Matrix3<f64> {
+        let n = f64::from(self.n);
+        let m = self.s1 / n;
+        let [xx, xy, xz, yy, yz, zz] = self.s2.map(|v| v / n);
+        let (sxy, sxz, syz) = (xy - m.x * m.y, xz - m.x * m.z, yz - m.y * m.z);
+        Matrix3::new(
+            xx - m.x * m.x,
+            sxy,
+            sxz,
+            sxy,
+            yy - m.y * m.y,
+            syz,
+            sxz,
+            syz,
+            zz - m.z * m.z,
+        )
     }
 }
 
@@ -145,10 +174,7 @@ impl MomentGrid {
         if m.n < min_points.max(3) {
             return None;
         }
-        let n = f64::from(m.n);
-        let mean = m.s1 / n;
-        let cov = m.s2 / n - mean * mean.transpose();
-        Some(sym3_eigenvalues(&cov).map(|l| l.max(0.0)))
+        Some(sym3_eigenvalues(&m.scatter()).map(|l| l.max(0.0)))
     }
 }
 
