@@ -20,6 +20,18 @@ pub enum SensorMsg {
     Imu(ImuSample),
 }
 
+/// Where a message sits in its bag: the topic (index into [`MessageSource::topics`]) and its
+/// position among that topic's messages in log-time order, counting every message (also one
+/// that fails to decode). Reading the same bag again gives every message the same key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct MsgKey {
+    pub topic: usize,
+    pub index: u64,
+}
+
+/// Says which messages [`SensorStream::iter_keyed`] decodes.
+pub type KeepFn<'a> = &'a (dyn Fn(MsgKey) -> bool + Sync);
+
 /// What a topic is decoded as.
 #[derive(Clone, Copy, Debug)]
 enum Target {
@@ -87,6 +99,25 @@ impl SensorStream {
 
     /// All sensor messages in log-time order.
     pub fn iter<'a>(&'a self, reporter: &'a mut Reporter) -> SensorIter<'a> {
+        self.iter_filtered(reporter, None)
+    }
+
+    /// Sensor messages in log-time order with their [`MsgKey`]. With `keep`, a message whose
+    /// key it rejects is skipped before decoding (reading it costs only the container's I/O and
+    /// decompression); the bookkeeping warnings then cover the kept messages only.
+    pub fn iter_keyed<'a>(
+        &'a self,
+        reporter: &'a mut Reporter,
+        keep: Option<KeepFn<'a>>,
+    ) -> KeyedSensorIter<'a> {
+        KeyedSensorIter(self.iter_filtered(reporter, keep))
+    }
+
+    fn iter_filtered<'a>(
+        &'a self,
+        reporter: &'a mut Reporter,
+        keep: Option<KeepFn<'a>>,
+    ) -> SensorIter<'a> {
         let topics: Vec<usize> = (0..self.targets.len())
             .filter(|&i| self.targets[i].is_some())
             .collect();
@@ -98,6 +129,8 @@ impl SensorStream {
             warned_time: vec![false; self.targets.len()],
             ready: std::collections::VecDeque::new(),
             pending_error: None,
+            counts: vec![0; self.targets.len()],
+            keep,
         }
     }
 
@@ -144,7 +177,7 @@ const DECODE_BATCH: usize = 16;
 
 /// One decoded message, or why it failed (library error text), before bookkeeping.
 struct Decoded {
-    topic: usize,
+    key: MsgKey,
     log_time: Stamp,
     out: std::result::Result<(SensorMsg, Stamp, Option<TimeSource>), String>,
 }
@@ -159,7 +192,13 @@ pub struct SensorIter<'a> {
     ready: std::collections::VecDeque<Decoded>,
     /// A read error met while filling a batch, returned after the batch's messages.
     pending_error: Option<Error>,
+    /// Messages read so far per topic (the next message's [`MsgKey::index`]).
+    counts: Vec<u64>,
+    keep: Option<KeepFn<'a>>,
 }
+
+/// Iterator of [`SensorMsg`] with its [`MsgKey`]; see [`SensorStream::iter_keyed`].
+pub struct KeyedSensorIter<'a>(SensorIter<'a>);
 
 /// Decodes one message (no shared state, so batches decode in parallel).
 fn decode_one(
@@ -167,6 +206,7 @@ fn decode_one(
     targets: &[Option<Target>],
     path: &Path,
     m: &RawMessage,
+    key: MsgKey,
 ) -> Option<Decoded> {
     let info = topics.get(m.topic)?;
     let target = targets.get(m.topic).copied().flatten()?;
@@ -181,7 +221,7 @@ fn decode_one(
     };
     let out = out.map_err(|e| e.into_error(path, &info.name, m.log_time).to_string());
     Some(Decoded {
-        topic: m.topic,
+        key,
         log_time: m.log_time,
         out,
     })
@@ -194,7 +234,19 @@ impl SensorIter<'_> {
         let mut raw = Vec::with_capacity(DECODE_BATCH);
         while raw.len() < DECODE_BATCH {
             match self.messages.next() {
-                Some(Ok(m)) => raw.push(m),
+                Some(Ok(m)) => {
+                    let Some(count) = self.counts.get_mut(m.topic) else {
+                        continue;
+                    };
+                    let key = MsgKey {
+                        topic: m.topic,
+                        index: *count,
+                    };
+                    *count += 1;
+                    if self.keep.is_none_or(|keep| keep(key)) {
+                        raw.push((m, key));
+                    }
+                }
                 Some(Err(e)) => {
                     self.pending_error = Some(e);
                     break;
@@ -206,7 +258,7 @@ impl SensorIter<'_> {
         let path = self.stream.source.path();
         let decoded: Vec<Option<Decoded>> = raw
             .par_iter()
-            .map(|m| decode_one(topics, targets, path, m))
+            .map(|(m, key)| decode_one(topics, targets, path, m, *key))
             .collect();
         self.ready.extend(decoded.into_iter().flatten());
         !raw.is_empty()
@@ -214,14 +266,14 @@ impl SensorIter<'_> {
 
     /// Bookkeeping in message order: stamps going backwards, missing point times, decode
     /// failures.
-    fn finish(&mut self, d: Decoded) -> Option<SensorMsg> {
+    fn finish(&mut self, d: Decoded) -> Option<(MsgKey, SensorMsg)> {
         // Through the stream reference (not `self`), so the name is borrowed, not copied.
         let stream = self.stream;
-        let name = &stream.source.topics().get(d.topic)?.name;
+        let name = &stream.source.topics().get(d.key.topic)?.name;
         match d.out {
             Ok((msg, stamp, src)) => {
-                self.check(d.topic, name, stamp, src);
-                Some(msg)
+                self.check(d.key.topic, name, stamp, src);
+                Some((d.key, msg))
             }
             Err(err) => {
                 self.reporter
@@ -262,6 +314,20 @@ impl Iterator for SensorIter<'_> {
     type Item = Result<SensorMsg>;
 
     fn next(&mut self) -> Option<Self::Item> {
+        self.next_keyed().map(|r| r.map(|(_, m)| m))
+    }
+}
+
+impl Iterator for KeyedSensorIter<'_> {
+    type Item = Result<(MsgKey, SensorMsg)>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.0.next_keyed()
+    }
+}
+
+impl SensorIter<'_> {
+    fn next_keyed(&mut self) -> Option<Result<(MsgKey, SensorMsg)>> {
         loop {
             if let Some(d) = self.ready.pop_front() {
                 if let Some(out) = self.finish(d) {
