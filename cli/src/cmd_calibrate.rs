@@ -2,8 +2,9 @@
 //! offsets from a recording that starts (or pauses) standing still and then moves.
 
 use anyhow::{Context, Result};
-use mmslam::calib::estimate::{CalibParams, CalibReport, calibrate};
-use mmslam::calib::{Rig, recording};
+use mmslam::calib::Rig;
+use mmslam::calib::estimate::{CalibParams, CalibReport, calibrate_bag};
+use mmslam::output::atomic;
 use mmslam::report::Reporter;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -44,13 +45,15 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
         );
     }
     let mut reporter = Reporter::new();
-    let rec = recording::read(&args.bag, initial.as_ref(), &mut reporter)?;
+    // Two passes over the bag (metadata, then the chosen scans): memory stays flat in its length.
+    let result = calibrate_bag(&args.bag, initial.as_ref(), &params, &mut reporter);
     for w in reporter.warnings() {
         tracing::warn!("{w:?}");
     }
-    let (rig, report) = calibrate(&rec.scans, &rec.imu, &rec.rig, &params)
-        .with_context(|| format!("calibrating from {}", args.bag.display()))?;
-    std::fs::write(&args.out, rig.to_toml_string())
+    let (rig, report) =
+        result.with_context(|| format!("calibrating from {}", args.bag.display()))?;
+    // Temporary file beside `--out`, renamed over it once complete: never half a rig file.
+    atomic::write_bytes(&args.out, rig.to_toml_string().as_bytes())
         .with_context(|| format!("writing {}", args.out.display()))?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -9,15 +9,22 @@
 
 use super::extrinsic::{self, ExtrinsicParams, ExtrinsicQuality};
 use super::stationary::{self, Segment, StationaryParams};
-use super::time_offset::{self, GyroTrack, ScanTimes, TimeOffsetEstimate, TimeOffsetParams};
-use super::{AccelUnit, LidarKind, Rig};
+use super::time_offset::{
+    self, GyroTrack, PairPick, ScanTimes, TimeOffsetEstimate, TimeOffsetParams,
+};
+use super::{AccelUnit, LidarKind, Rig, SensorId, recording};
+use crate::bag::roles::RoleOverrides;
+use crate::bag::stream::SensorStream;
 use crate::decode::{ImuSample, LidarScan};
 use crate::error::{Error, Result};
 use crate::geom::Pose;
 use crate::geom::pose::{quat_xyzw, translation};
 use crate::registration::gicp::{self, GicpParams};
+use crate::report::Reporter;
+use crate::time::Stamp;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 /// Parameters of [`calibrate`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -132,11 +139,6 @@ fn accel_scale(rig: &Rig, imu: &[ImuSample]) -> f64 {
     }
 }
 
-/// First and last point time of a scan, shifted into the IMU clock by `offset_s`.
-fn span_imu(scan: &LidarScan, offset_s: f64) -> Option<(f64, f64)> {
-    ScanTimes::of(scan).map(|t| t.span_imu_s(offset_s))
-}
-
 fn inside(seg: &Segment, span: (f64, f64), margin: f64) -> bool {
     span.0 >= seg.start.as_secs_f64() + margin && span.1 <= seg.end.as_secs_f64() - margin
 }
@@ -194,34 +196,119 @@ fn still_motion(frames: &[&LidarScan], p: &CalibParams) -> Result<Option<(f64, f
     )))
 }
 
+/// What calibration needs of one LiDAR scan without its points: choosing the scans
+/// ([`select`]) reads only these.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScanMeta {
+    pub sensor: SensorId,
+    /// The per-LiDAR sort key: the first point's time, else the header stamp.
+    pub sort_key: Stamp,
+    /// `None` for a scan without points (such scans are not used).
+    pub times: Option<ScanTimes>,
+}
+
+impl ScanMeta {
+    pub fn of(scan: &LidarScan) -> Self {
+        Self {
+            sensor: scan.sensor,
+            sort_key: scan.points.first().map_or(scan.header_stamp, |p| p.t),
+            times: ScanTimes::of(scan),
+        }
+    }
+}
+
+/// The scans calibration reads, chosen from [`ScanMeta`]s alone; every scan is named by its
+/// index in the metadata list given to [`select`].
+pub struct Selection {
+    seg: Segment,
+    bias: Vector3<f64>,
+    ref_idx: usize,
+    /// Per rig LiDAR: its scans fully inside the still segment (in time order).
+    still: Vec<Vec<usize>>,
+    /// Per rig LiDAR: the sweep pairs for its clock offset (empty without
+    /// `estimate_time_offsets`).
+    pairs: Vec<Vec<PairPick>>,
+    /// The integrated gyro (bias removed), only with `estimate_time_offsets`.
+    track: Option<GyroTrack>,
+}
+
+impl Selection {
+    /// Every scan [`estimate_selected`] reads: metadata indices, ascending, each once.
+    pub fn needed(&self) -> Vec<usize> {
+        let mut v: Vec<usize> = self
+            .still
+            .iter()
+            .flatten()
+            .copied()
+            .chain(self.pairs.iter().flatten().flat_map(|&(a, b, _)| [a, b]))
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+}
+
 /// Calibrates `initial` from the recording: every LiDAR's `body_from_sensor` (except the
 /// reference's) and, with motion, every LiDAR's `time_offset_s`. Errors (with the reason) instead
-/// of returning a calibration that fails its checks.
+/// of returning a calibration that fails its checks. The in-memory form of [`calibrate_bag`]
+/// (same [`select`] and [`estimate_selected`], same result).
 pub fn calibrate(
     scans: &[LidarScan],
     imu: &[ImuSample],
     initial: &Rig,
     p: &CalibParams,
 ) -> Result<(Rig, CalibReport)> {
+    let meta: Vec<ScanMeta> = scans.iter().map(ScanMeta::of).collect();
+    let sel = select(&meta, imu.to_vec(), initial, p)?;
+    estimate_selected(&sel, initial, p, |i| scans.get(i))
+}
+
+/// [`calibrate`] streaming the bag at `path` twice instead of holding it: the first pass keeps
+/// the IMU and each scan's [`ScanMeta`] ([`recording::read_metadata`]), [`select`] picks the
+/// scans, the second pass decodes only those ([`recording::read_selected`]). Topics resolve
+/// against `rig` (or are detected into a fallback rig, see [`recording::read`]); warnings of the
+/// first pass go to `reporter`.
+pub fn calibrate_bag(
+    path: &Path,
+    rig: Option<&Rig>,
+    p: &CalibParams,
+    reporter: &mut Reporter,
+) -> Result<(Rig, CalibReport)> {
+    let stream = SensorStream::open(path, rig, &RoleOverrides::default(), reporter)?;
+    let initial = stream.rig().clone();
+    let meta = recording::read_metadata(&stream, reporter)?;
+    let scan_meta: Vec<ScanMeta> = meta.scans.iter().map(|(_, m)| *m).collect();
+    let sel = select(&scan_meta, meta.imu, &initial, p)?;
+    let needed = sel.needed();
+    let scans = recording::read_selected(&stream, &meta.scans, &needed)?;
+    estimate_selected(&sel, &initial, p, |i| scans.get(&i))
+}
+
+/// Chooses the scans calibration reads from their metadata (`meta`, in recording order) and
+/// the IMU: the longest still segment and the gyro bias in it, each LiDAR's scans inside it
+/// (less `segment_margin_s`) and, with `estimate_time_offsets`, its sweep pairs in the motion.
+pub fn select(
+    meta: &[ScanMeta],
+    mut imu: Vec<ImuSample>,
+    initial: &Rig,
+    p: &CalibParams,
+) -> Result<Selection> {
     if imu.len() < 10 {
         return Err(Error::Calib(format!(
             "calibration needs IMU data; got {} samples",
             imu.len()
         )));
     }
-    let mut imu = imu.to_vec();
     imu.sort_by_key(|m| m.t);
     let scale = accel_scale(initial, &imu);
     let seg = longest_segment(&imu, scale, &p.stationary)?;
     let bias = mean_gyro(&imu, &seg);
     let ref_idx = pick_reference(initial, p)?;
-    let per_lidar = group_scans(scans, initial);
-    let mut rig = initial.clone();
-    let mut reports = Vec::new();
-    let still: Vec<Vec<&LidarScan>> = per_lidar
+    let per_lidar = group_scans(meta, initial);
+    let still: Vec<Vec<usize>> = per_lidar
         .iter()
         .zip(&initial.lidars)
-        .map(|(s, l)| still_frames(s, l.time_offset_s, &seg, p.segment_margin_s))
+        .map(|(s, l)| still_frames(meta, s, l.time_offset_s, &seg, p.segment_margin_s))
         .collect();
     for (k, l) in initial.lidars.iter().enumerate() {
         if still[k].is_empty() {
@@ -234,7 +321,67 @@ pub fn calibrate(
             )));
         }
     }
-    let body_from_ref = initial.lidars[ref_idx].body_from_lidar;
+    let mut pairs = vec![Vec::new(); initial.lidars.len()];
+    let mut track = None;
+    if p.estimate_time_offsets {
+        let tr = GyroTrack::new(&imu, &bias);
+        for ((out, l), scans) in pairs.iter_mut().zip(&initial.lidars).zip(&per_lidar) {
+            let off0 = l.time_offset_s;
+            let moving = |s: &ScanTimes| !inside(&seg, s.span_imu_s(off0), -p.segment_margin_s);
+            let times: Vec<Option<ScanTimes>> = scans
+                .iter()
+                .map(|&i| meta.get(i).and_then(|m| m.times))
+                .collect();
+            *out = time_offset::select_pairs(&times, &moving, &tr, off0, &p.time_offset)
+                .into_iter()
+                .filter_map(|(a, b, t)| Some((*scans.get(a)?, *scans.get(b)?, t)))
+                .collect();
+        }
+        track = Some(tr);
+    }
+    Ok(Selection {
+        seg,
+        bias,
+        ref_idx,
+        still,
+        pairs,
+        track,
+    })
+}
+
+/// Estimates the extrinsics and clock offsets from the scans `sel` chose (with the same
+/// `initial` and `p`); `scan(i)` gives the scan of metadata index `i` (every index of
+/// [`Selection::needed`] must resolve).
+pub fn estimate_selected<'a>(
+    sel: &Selection,
+    initial: &Rig,
+    p: &CalibParams,
+    scan: impl Fn(usize) -> Option<&'a LidarScan>,
+) -> Result<(Rig, CalibReport)> {
+    let get = |i: usize| {
+        scan(i).ok_or_else(|| Error::Calib(format!("scan {i} was selected but not provided")))
+    };
+    if sel.still.len() != initial.lidars.len() || sel.pairs.len() != initial.lidars.len() {
+        return Err(Error::Calib(format!(
+            "the scans were selected for {} LiDARs, the rig has {}",
+            sel.still.len(),
+            initial.lidars.len()
+        )));
+    }
+    let seg = &sel.seg;
+    let ref_idx = sel.ref_idx;
+    let still: Vec<Vec<&LidarScan>> = sel
+        .still
+        .iter()
+        .map(|v| v.iter().map(|&i| get(i)).collect::<Result<_>>())
+        .collect::<Result<_>>()?;
+    let mut rig = initial.clone();
+    let mut reports = Vec::new();
+    let reference = initial
+        .lidars
+        .get(ref_idx)
+        .ok_or_else(|| Error::Calib("the rig has no LiDAR".into()))?;
+    let body_from_ref = reference.body_from_lidar;
     for (k, l) in initial.lidars.iter().enumerate() {
         let motion = still_motion(&still[k], p)?;
         if let Some((m, deg)) = motion
@@ -281,18 +428,19 @@ pub fn calibrate(
         }
         reports.push(rep);
     }
-    if p.estimate_time_offsets {
-        let track = GyroTrack::new(&imu, &bias);
+    if let Some(track) = &sel.track {
         for (k, l) in initial.lidars.iter().enumerate() {
             let body_from_lidar = rig.lidars[k].body_from_lidar;
             let off0 = l.time_offset_s;
-            let moving = |s: &ScanTimes| !inside(&seg, s.span_imu_s(off0), -p.segment_margin_s);
-            let est = time_offset::estimate(
+            let pairs: Vec<(&LidarScan, &LidarScan, (f64, f64))> = sel.pairs[k]
+                .iter()
+                .map(|&(a, b, t)| Ok((get(a)?, get(b)?, t)))
+                .collect::<Result<_>>()?;
+            let est = time_offset::estimate_pairs(
                 &l.name,
-                &per_lidar[k],
+                &pairs,
                 &body_from_lidar,
-                &track,
-                &moving,
+                track,
                 off0,
                 &p.time_offset,
             )?;
@@ -308,10 +456,10 @@ pub fn calibrate(
     }
     let report = CalibReport {
         verdict: "ok".into(),
-        reference_lidar: initial.lidars[ref_idx].name.clone(),
+        reference_lidar: reference.name.clone(),
         stationary_start_s: seg.start.as_secs_f64(),
         stationary_end_s: seg.end.as_secs_f64(),
-        gyro_bias_rad_s: [bias.x, bias.y, bias.z],
+        gyro_bias_rad_s: [sel.bias.x, sel.bias.y, sel.bias.z],
         lidars: reports,
     };
     Ok((rig, report))
@@ -327,31 +475,38 @@ fn mean_gyro(imu: &[ImuSample], seg: &Segment) -> Vector3<f64> {
     if n > 0.0 { s / n } else { Vector3::zeros() }
 }
 
-/// Scans per rig LiDAR (by `SensorId` = index), sorted by first point time.
-fn group_scans<'a>(scans: &'a [LidarScan], rig: &Rig) -> Vec<Vec<&'a LidarScan>> {
-    let mut out: Vec<Vec<&LidarScan>> = vec![Vec::new(); rig.lidars.len()];
-    for s in scans {
+/// Scans per rig LiDAR (by `SensorId` = index) as metadata indices, sorted by first point
+/// time (stable: ties keep recording order); scans without points are left out.
+fn group_scans(meta: &[ScanMeta], rig: &Rig) -> Vec<Vec<usize>> {
+    let mut out: Vec<Vec<usize>> = vec![Vec::new(); rig.lidars.len()];
+    for (i, s) in meta.iter().enumerate() {
         if let Some(v) = out.get_mut(usize::from(s.sensor.0))
-            && !s.points.is_empty()
+            && s.times.is_some()
         {
-            v.push(s);
+            v.push(i);
         }
     }
     for v in &mut out {
-        v.sort_by_key(|s| s.points.first().map_or(s.header_stamp, |p| p.t));
+        v.sort_by_key(|&i| meta.get(i).map(|m| m.sort_key));
     }
     out
 }
 
-fn still_frames<'a>(
-    scans: &[&'a LidarScan],
+/// The scans of `scans` (metadata indices) whose points lie inside `seg` less `margin`.
+fn still_frames(
+    meta: &[ScanMeta],
+    scans: &[usize],
     offset_s: f64,
     seg: &Segment,
     margin: f64,
-) -> Vec<&'a LidarScan> {
+) -> Vec<usize> {
     scans
         .iter()
-        .filter(|s| span_imu(s, offset_s).is_some_and(|sp| inside(seg, sp, margin)))
+        .filter(|&&i| {
+            meta.get(i)
+                .and_then(|m| m.times)
+                .is_some_and(|t| inside(seg, t.span_imu_s(offset_s), margin))
+        })
         .copied()
         .collect()
 }

@@ -396,9 +396,31 @@ fn pick_pairs(
         .collect()
 }
 
+/// A sweep pair for [`estimate_pairs`]: the indices of its two scans (into the list the pair
+/// was picked from) and their mean point times, ns (sensor clock).
+pub type PairPick = (usize, usize, (f64, f64));
+
+/// Picks the sweep pairs that estimate the clock offset from per-scan times alone (no points):
+/// `times` are those of the LiDAR's time-sorted scans (`None` for a scan without points),
+/// `moving` says whether a scan lies in the motion part of the recording, `initial_offset_s`
+/// is the offset the gyro rotation of a pair is judged at.
+pub fn select_pairs(
+    times: &[Option<ScanTimes>],
+    moving: &dyn Fn(&ScanTimes) -> bool,
+    track: &GyroTrack,
+    initial_offset_s: f64,
+    p: &TimeOffsetParams,
+) -> Vec<PairPick> {
+    let mean = |i: usize| times.get(i).copied().flatten().map(|t| t.mean_ns);
+    pick_pairs(times, moving, track, initial_offset_s, p)
+        .into_iter()
+        .filter_map(|(a, b)| Some((a, b, (mean(a)?, mean(b)?))))
+        .collect()
+}
+
 /// Estimates the clock offset of the LiDAR whose time-sorted `scans` are given. `moving` says
 /// whether a scan (by its point times) lies in the motion part of the recording;
-/// `initial_offset_s` centres the search.
+/// `initial_offset_s` centres the search. [`select_pairs`] then [`estimate_pairs`].
 pub fn estimate(
     name: &str,
     scans: &[&LidarScan],
@@ -409,22 +431,33 @@ pub fn estimate(
     p: &TimeOffsetParams,
 ) -> Result<TimeOffsetEstimate> {
     let times: Vec<Option<ScanTimes>> = scans.iter().map(|s| ScanTimes::of(s)).collect();
-    let idx: Vec<(usize, usize, (f64, f64))> =
-        pick_pairs(&times, moving, track, initial_offset_s, p)
+    let pairs: Vec<(&LidarScan, &LidarScan, (f64, f64))> =
+        select_pairs(&times, moving, track, initial_offset_s, p)
             .into_iter()
-            .filter_map(|(a, b)| Some((a, b, (times[a]?.mean_ns, times[b]?.mean_ns))))
+            .filter_map(|(a, b, t)| Some((*scans.get(a)?, *scans.get(b)?, t)))
             .collect();
+    estimate_pairs(name, &pairs, body_from_lidar, track, initial_offset_s, p)
+}
+
+/// Estimates the clock offset of one LiDAR from the sweep pairs [`select_pairs`] picked (each
+/// with its two scans and their mean point times); `initial_offset_s` centres the search.
+pub fn estimate_pairs(
+    name: &str,
+    pairs: &[(&LidarScan, &LidarScan, (f64, f64))],
+    body_from_lidar: &Pose,
+    track: &GyroTrack,
+    initial_offset_s: f64,
+    p: &TimeOffsetParams,
+) -> Result<TimeOffsetEstimate> {
     let mut offset = initial_offset_s;
     let mut out = None;
-    let mut velocities = vec![Vector3::zeros(); idx.len()];
+    let mut velocities = vec![Vector3::zeros(); pairs.len()];
     for _ in 0..p.rounds.max(1) {
-        let registered: Vec<Option<Pair>> = idx
+        let registered: Vec<Option<Pair>> = pairs
             .par_iter()
             .zip(velocities.par_iter())
             .with_min_len(1)
-            .map(|(&(a, b, t), v)| {
-                register_pair(scans[a], scans[b], t, offset, v, track, body_from_lidar, p)
-            })
+            .map(|(&(a, b, t), v)| register_pair(a, b, t, offset, v, track, body_from_lidar, p))
             .collect();
         for (v, r) in velocities.iter_mut().zip(&registered) {
             if let Some(r) = r {
