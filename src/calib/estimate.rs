@@ -274,13 +274,24 @@ pub fn calibrate_bag(
     p: &CalibParams,
     reporter: &mut Reporter,
 ) -> Result<(Rig, CalibReport)> {
+    let clock = std::time::Instant::now();
     let stream = SensorStream::open(path, rig, &RoleOverrides::default(), reporter)?;
     let initial = stream.rig().clone();
     let meta = recording::read_metadata(&stream, reporter)?;
+    let (n_scans, n_imu) = (meta.scans.len(), meta.imu.len());
     let scan_meta: Vec<ScanMeta> = meta.scans.iter().map(|(_, m)| *m).collect();
     let sel = select(&scan_meta, meta.imu, &initial, p)?;
     let needed = sel.needed();
+    let t1 = clock.elapsed().as_secs_f64();
+    tracing::debug!(
+        "calibrate: first pass {t1:.2} s: {n_scans} scans, {n_imu} IMU samples; {} scans selected",
+        needed.len()
+    );
     let scans = recording::read_selected(&stream, &meta.scans, &needed)?;
+    tracing::debug!(
+        "calibrate: second pass {:.2} s",
+        clock.elapsed().as_secs_f64() - t1
+    );
     estimate_selected(&sel, &initial, p, |i| scans.get(&i))
 }
 
