@@ -6,6 +6,11 @@
 //!    solid-state LiDAR) inside that segment ([`super::extrinsic`]) and compose with the
 //!    reference's factory `body_from_reference`; refuse a calibration that fails the checks.
 //! 3. Estimate each LiDAR's clock offset to the IMU from the motion part ([`super::time_offset`]).
+//!
+//! Which scans these steps read is decided first, from per-scan metadata alone ([`select`]);
+//! [`estimate_selected`] then reads only those. [`calibrate_bag`] streams a bag twice this way
+//! (metadata, then the chosen scans) so memory does not grow with the recording;
+//! [`calibrate`] does the same on scans already in memory.
 
 use super::extrinsic::{self, ExtrinsicParams, ExtrinsicQuality};
 use super::stationary::{self, Segment, StationaryParams};

@@ -1,7 +1,8 @@
 //! The rig: which sensors exist, where they are (`body_from_<sensor>`), their clock offsets and
 //! the IMU's units and noise. Facts about hardware live here (`rig.toml`), never in code.
 //!
-//! [`estimate::calibrate`] estimates the LiDAR extrinsics and clock offsets from a recording.
+//! [`estimate::calibrate_bag`] (streaming a bag) and [`estimate::calibrate`] (scans in memory)
+//! estimate the LiDAR extrinsics and clock offsets from a recording.
 
 pub mod estimate;
 pub mod extrinsic;
