@@ -10,14 +10,16 @@
 # runs N times, round robin, and each row is its median-wall run (the VM's speed drifts).
 # Needs .venv-peers (kiss-icp, rko-lio, matplotlib, scipy, PyYAML) and .venv-genz (genz-lio);
 # install commands in docs/benchmarks.md. A missing or failing peer gives a row saying so.
-# MMSLAM_BIN=path skips the build and uses that binary.
+# MMSLAM_BIN=path skips the build and uses that binary; otherwise it is built with the cargo
+# profile MMSLAM_PROFILE (default release-lto, the fastest; `release` for the everyday build).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-[ $# -ge 1 ] || { sed -n 2,13p "$0" >&2; exit 2; }
+[ $# -ge 1 ] || { sed -n 2,14p "$0" >&2; exit 2; }
 if [ -z "${MMSLAM_BIN:-}" ]; then
-  cargo build --release -q -p mmslam-cli
+  profile=${MMSLAM_PROFILE:-release-lto}
+  cargo build --profile "$profile" -q -p mmslam-cli
   MMSLAM_BIN=$(cargo metadata --format-version 1 --no-deps | python3 -c \
-    'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release/mmslam
+    'import json,sys; print(json.load(sys.stdin)["target_directory"])')/$profile/mmslam
 fi
 PY=.venv-peers/bin/python
 [ -x "$PY" ] || { echo "bench.sh: $PY missing (see docs/benchmarks.md); the peers and the plot need it" >&2; exit 1; }
