@@ -394,6 +394,9 @@ fn confirm_in_3d(
         .for_each(|((_, pts), ev)| nb.channel(pts, ev, cfg));
 }
 
+/// Plane-block eigenvalues already computed for one channel, by (band, first cell).
+type PlaneBlocks = rustc_hash::FxHashMap<(usize, [i32; 3]), Option<[f64; 3]>>;
+
 /// The sweep-wide 3D neighbourhood used by the solid-state tests.
 struct Neighbourhood<'a> {
     grid: &'a MomentGrid,
@@ -409,9 +412,11 @@ impl Neighbourhood<'_> {
             }
         }
         let n = pts.len();
+        // A line's trace crosses the same plane block many times: its eigenvalues once each.
+        let mut blocks = PlaneBlocks::default();
         for s in 0..cfg.sectors {
             let (lo, hi) = (n * s / cfg.sectors, n * (s + 1) / cfg.sectors);
-            self.sector_planes(pts, ev, lo, hi, cfg.max_planes_per_sector);
+            self.sector_planes(pts, ev, lo, hi, cfg.max_planes_per_sector, &mut blocks);
         }
     }
 
@@ -424,6 +429,7 @@ impl Neighbourhood<'_> {
         lo: usize,
         hi: usize,
         cap: usize,
+        blocks: &mut PlaneBlocks,
     ) {
         let cands: Vec<usize> = (lo..hi)
             .filter(|&i| ev.get(i).is_some_and(|e| e.usable && e.label.is_none()))
@@ -439,7 +445,11 @@ impl Neighbourhood<'_> {
                 continue;
             };
             let min = self.params.min_cell_points;
-            let Some([_, l2, l3]) = self.grid.plane_eigenvalues(&c.p, c.range, min) else {
+            let block = self.grid.plane_block(&c.p, c.range);
+            let eig = *blocks
+                .entry(block)
+                .or_insert_with(|| self.grid.block_eigenvalues(block.0, block.1, min));
+            let Some([_, l2, l3]) = eig else {
                 continue;
             };
             if l2 > noise2 && l3 < self.params.plane_ratio * l2 + noise2 {

@@ -122,6 +122,7 @@ impl MomentGrid {
         })
     }
 
+    #[cfg(test)]
     /// Scatter eigenvalues (descending) of the plane neighbourhood of `p`, if it holds at least
     /// `min_points` points.
     pub(crate) fn plane_eigenvalues(
@@ -130,11 +131,17 @@ impl MomentGrid {
         range_m: f64,
         min_points: u32,
     ) -> Option<[f64; 3]> {
+        let (band, base) = self.plane_block(p, range_m);
+        self.block_eigenvalues(band, base, min_points)
+    }
+
+    /// The plane neighbourhood of `p` (band and first cell of the aligned 2x2x2 block): the
+    /// same for every point of the block, so a caller may cache [`Self::block_eigenvalues`].
+    pub(crate) fn plane_block(&self, p: &Vector3<f64>, range_m: f64) -> (usize, [i32; 3]) {
         let band = band_of(range_m);
         let k = self.key(p, band);
         // the aligned 2x2x2 block: cells [2 floor(k/2), 2 floor(k/2) + 1] per axis
-        let base = k.map(|c| c.div_euclid(2) * 2);
-        self.block_eigenvalues(band, base, min_points)
+        (band, k.map(|c| c.div_euclid(2) * 2))
     }
 
     /// Scatter eigenvalues (descending) of the corner neighbourhood of `p` (centred block).
@@ -158,7 +165,14 @@ impl MomentGrid {
         self.block_eigenvalues(band, base, min_points)
     }
 
-    fn block_eigenvalues(&self, band: usize, base: [i32; 3], min_points: u32) -> Option<[f64; 3]> {
+    /// Scatter eigenvalues (descending) of the 2x2x2 block of cells from `base` in `band`, if
+    /// it holds at least `min_points` points.
+    pub(crate) fn block_eigenvalues(
+        &self,
+        band: usize,
+        base: [i32; 3],
+        min_points: u32,
+    ) -> Option<[f64; 3]> {
         let cells = self.bands.get(band)?;
         let mut m = Moments::default();
         for dx in 0..2 {
