@@ -439,18 +439,10 @@ fn scatter_test(
         e.usable = !e.grazing && !e.occluded;
         return;
     }
-    // A grazing or occluded point that is no break is not used, whatever its bend: decided
-    // from the chord alone (`fit().dir`), without the eigenvalues (a positive trace is what
-    // `fit()` needs to succeed).
-    let grazing = is_grazing(pts, i, &window.dir, cfg);
-    if e.label.is_none() && (grazing || e.occluded) && window.scatter.trace() > 0.0 {
-        e.grazing = grazing;
-        e.usable = false;
-        return;
-    }
     let Some(fit) = window.fit() else {
         return;
     };
+    let grazing = is_grazing(pts, i, &fit.dir, cfg);
     e.bend = fit.l2 / fit.l1;
     e.grazing = grazing;
     e.usable = !grazing && !e.occluded;
