@@ -309,13 +309,15 @@ impl VoxelOrder {
             let key = (((off(0) << bits[1]) | off(1)) << bits[2]) | off(2);
             (key << index_bits) | i as u64
         };
-        let mut entries: Vec<u64> = if keys.len() >= PARALLEL_MIN_POINTS {
-            keys.par_iter().enumerate().map(pack).collect()
-        } else {
-            keys.iter().enumerate().map(pack).collect()
-        };
+        let mut entries: Vec<u64>;
         // the entries are distinct, so any sort gives the one order
-        radix_sort(&mut entries, bits.iter().sum::<u32>() + index_bits);
+        if keys.len() >= PARALLEL_MIN_POINTS {
+            entries = keys.par_iter().enumerate().map(pack).collect();
+            entries.par_sort_unstable();
+        } else {
+            entries = keys.iter().enumerate().map(pack).collect();
+            entries.sort_unstable();
+        }
         Some(VoxelOrder {
             entries,
             index_bits,
@@ -347,58 +349,12 @@ impl VoxelOrder {
 
     /// The input index of each voxel's first point, ascending ([`first_per_voxel`]).
     fn first_of_each(&self) -> Vec<usize> {
-        let mut first: Vec<u64> = self
+        let mut first: Vec<usize> = self
             .cells()
-            .filter_map(|c| c.first().map(|e| e & ((1u64 << self.index_bits) - 1)))
+            .filter_map(|c| c.first().map(|e| self.index(*e)))
             .collect();
-        radix_sort(&mut first, self.index_bits);
-        first.into_iter().map(|i| i as usize).collect()
-    }
-}
-
-/// Bits per pass of [`radix_sort`] (a 16 KiB count table per pass).
-const RADIX_BITS: u32 = 11;
-/// Below this many values [`radix_sort`] calls the comparison sort (its passes cost more).
-const RADIX_MIN_LEN: usize = 512;
-
-/// Sorts `v` ascending, all of whose values are below `2^bits`: a least-significant-digit radix
-/// sort, `ceil(bits / 11)` counting passes (a pass whose digit is the same for all values is
-/// skipped). Several times faster than a comparison sort on the hundreds of thousands of packed
-/// voxel entries of a sweep or a map, and the same order (a sort of integers has one result).
-fn radix_sort(v: &mut Vec<u64>, bits: u32) {
-    if v.len() < RADIX_MIN_LEN {
-        v.sort_unstable();
-        return;
-    }
-    const BUCKETS: usize = 1 << RADIX_BITS;
-    let mask = (BUCKETS - 1) as u64;
-    let mut buf = vec![0u64; v.len()];
-    let mut shift = 0;
-    while shift < bits.min(u64::BITS) {
-        let mut start = [0usize; BUCKETS];
-        for &x in v.iter() {
-            if let Some(c) = start.get_mut(((x >> shift) & mask) as usize) {
-                *c += 1;
-            }
-        }
-        if !start.contains(&v.len()) {
-            let mut sum = 0;
-            for c in start.iter_mut() {
-                let n = *c;
-                *c = sum;
-                sum += n;
-            }
-            for &x in v.iter() {
-                if let Some(c) = start.get_mut(((x >> shift) & mask) as usize) {
-                    if let Some(slot) = buf.get_mut(*c) {
-                        *slot = x;
-                    }
-                    *c += 1;
-                }
-            }
-            std::mem::swap(v, &mut buf);
-        }
-        shift += RADIX_BITS;
+        first.sort_unstable();
+        first
     }
 }
 
@@ -500,39 +456,6 @@ pub(crate) fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn radix_sort_matches_the_comparison_sort() {
-        // a fixed LCG: values of several widths, with duplicates, short and long inputs
-        let mut x = 0x9e37_79b9_7f4a_7c15u64;
-        for (n, bits) in [
-            (0, 8),
-            (100, 20),
-            (513, 11),
-            (5000, 12),
-            (70_000, 47),
-            (20_000, 64),
-        ] {
-            let mask = if bits == 64 {
-                u64::MAX
-            } else {
-                (1u64 << bits) - 1
-            };
-            let mut v: Vec<u64> = (0..n)
-                .map(|_| {
-                    x = x
-                        .wrapping_mul(6_364_136_223_846_793_005)
-                        .wrapping_add(1_442_695_040_888_963_407);
-                    (x >> 7) & mask
-                })
-                .collect();
-            v.extend_from_slice(&v.clone()[..n / 10]);
-            let mut want = v.clone();
-            want.sort_unstable();
-            super::radix_sort(&mut v, bits);
-            assert_eq!(v, want, "n = {n}, bits = {bits}");
-        }
-    }
 
     #[test]
     fn floor_and_ceil_match_std_everywhere() {
