@@ -90,8 +90,8 @@ pub fn merge_features(
 ) -> Result<MergedFrame> {
     let mut frame = MergedFrame {
         t_ref,
-        edges: Vec::new(),
-        planes: Vec::new(),
+        edges: Vec::with_capacity(sets.iter().map(|s| s.edges.len()).sum()),
+        planes: Vec::with_capacity(sets.iter().map(|s| s.planes.len()).sum()),
         per_sensor: Vec::new(),
         bad_frames: Vec::new(),
     };

@@ -586,53 +586,59 @@ pub(crate) fn select(
     cfg: &ChannelConfig,
 ) -> (Vec<(usize, FeatureLabel)>, Vec<usize>) {
     let n = ev.len();
-    let (mut edges, mut planes) = (Vec::new(), Vec::new());
+    let cap = |per_sector: usize| n.min(cfg.sectors.saturating_mul(per_sector));
+    let mut edges = Vec::with_capacity(cap(cfg.max_edges_per_sector));
+    let mut planes = Vec::with_capacity(cap(cfg.max_planes_per_sector));
+    // candidates of one sector, reused across sectors
+    let (mut e, mut p) = (Vec::new(), Vec::new());
     for s in 0..cfg.sectors {
         let lo = n * s / cfg.sectors;
         let hi = n * (s + 1) / cfg.sectors;
-        select_sector(ev, lo, hi, cfg, &mut edges, &mut planes);
+        select_sector(ev, lo, hi, cfg, (&mut e, &mut p), (&mut edges, &mut planes));
     }
     edges.sort_unstable_by_key(|(i, _)| *i);
     planes.sort_unstable();
     (edges, planes)
 }
 
+/// Edge candidates of a sector: (rank, -bend, index, label).
+type EdgeCandidate = (u8, f64, usize, FeatureLabel);
+
 fn select_sector(
     ev: &[PointEval],
     lo: usize,
     hi: usize,
     cfg: &ChannelConfig,
-    edges: &mut Vec<(usize, FeatureLabel)>,
-    planes: &mut Vec<usize>,
+    (e, p): (&mut Vec<EdgeCandidate>, &mut Vec<(f64, usize)>),
+    (edges, planes): (&mut Vec<(usize, FeatureLabel)>, &mut Vec<usize>),
 ) {
     let sector = ev.get(lo..hi).unwrap_or(&[]);
     // Breaks first (rank 0), then lines by decreasing bend; ties by index.
-    let mut e: Vec<(u8, f64, usize, FeatureLabel)> = sector
-        .iter()
-        .enumerate()
-        .filter_map(|(j, p)| {
-            p.label
-                .filter(|&l| cfg.use_breaks || l != FeatureLabel::Break)
-                .map(|l| {
-                    let rank = u8::from(l != FeatureLabel::Break);
-                    (rank, -p.bend, lo + j, l)
-                })
-        })
-        .collect();
-    keep_best(&mut e, cfg.max_edges_per_sector, |a, b| {
+    e.clear();
+    e.extend(sector.iter().enumerate().filter_map(|(j, p)| {
+        p.label
+            .filter(|&l| cfg.use_breaks || l != FeatureLabel::Break)
+            .map(|l| {
+                let rank = u8::from(l != FeatureLabel::Break);
+                (rank, -p.bend, lo + j, l)
+            })
+    }));
+    keep_best(e, cfg.max_edges_per_sector, |a, b| {
         a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2))
     });
-    edges.extend(e.into_iter().map(|(_, _, i, l)| (i, l)));
-    let mut p: Vec<(f64, usize)> = sector
-        .iter()
-        .enumerate()
-        .filter(|(_, p)| p.label.is_none())
-        .filter_map(|(j, p)| p.plane_score.map(|s| (s, lo + j)))
-        .collect();
-    keep_best(&mut p, cfg.max_planes_per_sector, |a, b| {
+    edges.extend(e.iter().map(|&(_, _, i, l)| (i, l)));
+    p.clear();
+    p.extend(
+        sector
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.label.is_none())
+            .filter_map(|(j, p)| p.plane_score.map(|s| (s, lo + j))),
+    );
+    keep_best(p, cfg.max_planes_per_sector, |a, b| {
         a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
     });
-    planes.extend(p.into_iter().map(|(_, i)| i));
+    planes.extend(p.iter().map(|&(_, i)| i));
 }
 
 /// Keeps the `cap` smallest items under the total order `cmp` (in no particular order; the

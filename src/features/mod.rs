@@ -431,9 +431,9 @@ impl Neighbourhood<'_> {
         cap: usize,
         blocks: &mut PlaneBlocks,
     ) {
-        let cands: Vec<usize> = (lo..hi)
-            .filter(|&i| ev.get(i).is_some_and(|e| e.usable && e.label.is_none()))
-            .collect();
+        let mut cands: Vec<usize> = Vec::with_capacity(hi.saturating_sub(lo));
+        cands
+            .extend((lo..hi).filter(|&i| ev.get(i).is_some_and(|e| e.usable && e.label.is_none())));
         let step = (cands.len() / (2 * cap).max(1)).max(1);
         let mut accepted = 0;
         let noise2 = (1.5 * self.params.noise_m).powi(2);
@@ -491,6 +491,8 @@ fn assemble(
         set.stats.grazing_points += ev.iter().filter(|e| e.grazing).count();
         set.stats.occluded_points += ev.iter().filter(|e| e.occluded).count();
         let (edges, planes) = channel::select(ev, cfg);
+        set.edges.reserve(edges.len());
+        set.planes.reserve(planes.len());
         let make = |i: usize, label| feature_point(sensor, *ring, points, pts, ev, i, label);
         set.edges
             .extend(edges.into_iter().filter_map(|(i, l)| make(i, l)));

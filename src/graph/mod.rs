@@ -223,7 +223,7 @@ impl LoopClosure {
     /// The deskewed points of a sweep in the body frame, range-gated and voxel-downsampled.
     pub fn keyframe_cloud(&self, sweep: &Sweep, rig: &Rig) -> Vec<Vector3<f64>> {
         let p = &self.params;
-        let mut pts = Vec::new();
+        let mut pts = Vec::with_capacity(sweep.num_points());
         for sp in &sweep.lidars {
             let Some(lidar) = rig.lidar(sp.sensor) else {
                 continue;

@@ -45,10 +45,15 @@ pub fn downsample(points: &[Vector3<f64>], voxel_size_m: f64) -> Vec<Vector3<f64
             .collect();
     }
     let inv = 1.0 / voxel_size_m;
-    let (keys, kept): (Vec<[i64; 3]>, Vec<Vector3<f64>>) = points
-        .iter()
-        .filter_map(|p| voxel_key(p, inv).map(|k| (k.map(i64::from), *p)))
-        .unzip();
+    // sized up front: `unzip` of a `filter_map` grows both vectors step by step
+    let mut keys: Vec<[i64; 3]> = Vec::with_capacity(points.len());
+    let mut kept: Vec<Vector3<f64>> = Vec::with_capacity(points.len());
+    for p in points {
+        if let Some(k) = voxel_key(p, inv) {
+            keys.push(k.map(i64::from));
+            kept.push(*p);
+        }
+    }
     match crate::spatial::VoxelOrder::new(&keys) {
         // members of a voxel come out in input order: the same sums as the hash map's
         Some(order) => order
