@@ -111,7 +111,8 @@ impl Buckets {
             .enumerate()
             .map(|(i, p)| (voxel_key(p, cell_m), i))
             .collect();
-        keyed.sort_unstable();
+        // (key, index) pairs are distinct: any sort, parallel too, gives the one order
+        keyed.par_sort_unstable();
         let mut cells = FxHashMap::default();
         let mut start = 0;
         for run in keyed.chunk_by(|a, b| a.0 == b.0) {
@@ -242,7 +243,8 @@ pub fn map_quality(points: &[Vector3<f64>], prm: &MapQualityParams) -> Result<Ma
         .step_by(stride.max(1))
         .map(|p| (voxel_key(p, buckets.cell_m), p))
         .collect();
-    picked.sort_by_key(|&(k, _)| k);
+    // stable: equal keys keep the stride order
+    picked.par_sort_by_key(|&(k, _)| k);
     let stats: Vec<Option<(f64, f64, bool)>> = picked
         .par_chunks(CHUNK)
         .flat_map_iter(|chunk| {

@@ -163,40 +163,65 @@ impl GlobalMap {
     /// (`Some(SensorId.0)`, voxelized on its own). Reads the keyframe clouds back in order, a
     /// batch at a time; a batch is transformed on all threads, then its points claim voxels in
     /// keyframe order (first come, first kept), so the map does not depend on the thread count.
+    /// The claims of one batch run beside the transform of the next.
     pub fn render(&self, sensor: Option<u8>) -> Result<MapCloud> {
         const BATCH: usize = 16;
         let mut seen = FxHashSet::default();
         let mut cloud = MapCloud::default();
-        let voxel_m = self.params.voxel_m;
-        for (b, poses) in self.world_from_body.chunks(BATCH).enumerate() {
-            let mut records = Vec::with_capacity(poses.len());
-            for k in 0..poses.len() {
-                let mut buf = Vec::new();
-                self.clouds.read_into(b * BATCH + k, &mut buf)?;
-                records.push(buf);
-            }
-            let batch: Vec<Vec<Placed>> = records
-                .par_iter()
-                .zip(poses.par_iter())
-                .map(|(buf, world_from_body)| {
-                    buf.chunks_exact(KEYPOINT_LEN)
-                        .map(|rec| KeyPoint::decode(&mut codec::Reader::new(rec)))
-                        .filter(|p| sensor.is_none_or(|s| s == p.sensor))
-                        .map(|p| {
-                            let b = Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
-                            let w = world_from_body * b;
-                            let w = [w.x, w.y, w.z];
-                            (voxel_key(&w.into(), voxel_m), w, p)
-                        })
-                        .collect()
-                })
-                .collect();
-            for (key, w, p) in batch.into_iter().flatten() {
-                if seen.insert(key) {
-                    cloud.push(w, p.intensity, p.t, p.sensor);
+        let batches: Vec<&[Pose]> = self.world_from_body.chunks(BATCH).collect();
+        let mut next = match batches.first() {
+            Some(poses) => Some(self.place_batch(0, poses, sensor)?),
+            None => None,
+        };
+        for b in 0..batches.len() {
+            let Some(placed) = next.take() else { break };
+            let claim = || {
+                for (key, w, p) in placed.into_iter().flatten() {
+                    if seen.insert(key) {
+                        cloud.push(w, p.intensity, p.t, p.sensor);
+                    }
                 }
-            }
+            };
+            let following = || {
+                batches
+                    .get(b + 1)
+                    .map(|poses| self.place_batch((b + 1) * BATCH, poses, sensor))
+                    .transpose()
+            };
+            next = rayon::join(claim, following).1?;
         }
         Ok(cloud)
+    }
+
+    /// The world-frame points (with voxel keys) of keyframes `first..first + poses.len()`.
+    fn place_batch(
+        &self,
+        first: usize,
+        poses: &[Pose],
+        sensor: Option<u8>,
+    ) -> Result<Vec<Vec<Placed>>> {
+        let voxel_m = self.params.voxel_m;
+        let mut records = Vec::with_capacity(poses.len());
+        for k in 0..poses.len() {
+            let mut buf = Vec::new();
+            self.clouds.read_into(first + k, &mut buf)?;
+            records.push(buf);
+        }
+        Ok(records
+            .par_iter()
+            .zip(poses.par_iter())
+            .map(|(buf, world_from_body)| {
+                buf.chunks_exact(KEYPOINT_LEN)
+                    .map(|rec| KeyPoint::decode(&mut codec::Reader::new(rec)))
+                    .filter(|p| sensor.is_none_or(|s| s == p.sensor))
+                    .map(|p| {
+                        let b = Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
+                        let w = world_from_body * b;
+                        let w = [w.x, w.y, w.z];
+                        (voxel_key(&w.into(), voxel_m), w, p)
+                    })
+                    .collect()
+            })
+            .collect())
     }
 }
