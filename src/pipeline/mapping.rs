@@ -165,7 +165,9 @@ impl GlobalMap {
     /// keyframe order (first come, first kept), so the map does not depend on the thread count.
     /// The claims of one batch run beside the transform of the next.
     pub fn render(&self, sensor: Option<u8>) -> Result<MapCloud> {
-        const BATCH: usize = 16;
+        // Two batches are held at a time (the one claiming, the next one placed): 8 keyframes
+        // each keep the peak at what one batch of 16 was (the 2 GB-bag memory bound).
+        const BATCH: usize = 8;
         let mut seen = FxHashSet::default();
         let mut cloud = MapCloud::default();
         let batches: Vec<&[Pose]> = self.world_from_body.chunks(BATCH).collect();
