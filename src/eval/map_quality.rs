@@ -67,37 +67,8 @@ struct Buckets {
     cell_m: f64,
     /// The points, grouped by cell.
     points: Vec<Vector3<f64>>,
-    /// Each cell's points.
-    cells: FxHashMap<[i64; 3], Cell>,
-}
-
-/// One cell of [`Buckets`]: its range in `Buckets::points` and the bounding box of its points.
-#[derive(Clone, Copy)]
-struct Cell {
-    start: usize,
-    end: usize,
-    lo: [f64; 3],
-    hi: [f64; 3],
-}
-
-impl Cell {
-    /// A lower bound of `|p - q|^2` over the cell's points, rounded as `Sums::of` rounds each
-    /// point's (per axis the gap to the box is at most the point's offset, and rounding is
-    /// monotonic), so a cell whose bound exceeds `r2` holds no neighbour of `q`.
-    fn min_dist2(&self, q: &Vector3<f64>) -> f64 {
-        let gap = |a: usize| {
-            let (lo, hi, c) = (self.lo[a], self.hi[a], q[a]);
-            if c < lo {
-                lo - c
-            } else if c > hi {
-                c - hi
-            } else {
-                0.0
-            }
-        };
-        let (x, y, z) = (gap(0), gap(1), gap(2));
-        x * x + y * y + z * z
-    }
+    /// Each cell's range in `points`.
+    cells: FxHashMap<[i64; 3], (usize, usize)>,
 }
 
 /// Cells on each side of the query's cell that a radius query visits.
@@ -117,15 +88,7 @@ impl Buckets {
         let mut start = 0;
         for run in keyed.chunk_by(|a, b| a.0 == b.0) {
             if let Some(&(k, _)) = run.first() {
-                let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-                for p in run.iter().filter_map(|&(_, i)| points.get(i)) {
-                    for a in 0..3 {
-                        lo[a] = lo[a].min(p[a]);
-                        hi[a] = hi[a].max(p[a]);
-                    }
-                }
-                let end = start + run.len();
-                cells.insert(k, Cell { start, end, lo, hi });
+                cells.insert(k, (start, start + run.len()));
             }
             start += run.len();
         }
@@ -140,8 +103,8 @@ impl Buckets {
         }
     }
 
-    /// The cells of the block around `key`.
-    fn block(&self, key: [i64; 3], out: &mut Vec<Cell>) {
+    /// The point ranges of the block around `key`.
+    fn block(&self, key: [i64; 3], out: &mut Vec<(usize, usize)>) {
         out.clear();
         for dx in -REACH..=REACH {
             for dy in -REACH..=REACH {
@@ -152,8 +115,8 @@ impl Buckets {
                         key[1].saturating_add(dy),
                         key[2].saturating_add(dz),
                     ];
-                    if let Some(&c) = self.cells.get(&k) {
-                        out.push(c);
+                    if let Some(&r) = self.cells.get(&k) {
+                        out.push(r);
                     }
                 }
             }
@@ -171,13 +134,10 @@ struct Sums {
 }
 
 impl Sums {
-    fn of(buckets: &Buckets, block: &[Cell], q: &Vector3<f64>, r2: f64) -> Sums {
+    fn of(buckets: &Buckets, block: &[(usize, usize)], q: &Vector3<f64>, r2: f64) -> Sums {
         let mut s = Sums::default();
-        // Cells out of reach are skipped: the same points pass, summed in the same order (the
-        // slack covers the bound's rounding in another association than the points').
-        let reach2 = r2 * (1.0 + 1e-12);
-        for c in block.iter().filter(|c| c.min_dist2(q) <= reach2) {
-            for p in buckets.points.get(c.start..c.end).unwrap_or(&[]) {
+        for &(a, b) in block {
+            for p in buckets.points.get(a..b).unwrap_or(&[]) {
                 let d = p - q;
                 if d.norm_squared() <= r2 {
                     s.n += 1;
@@ -417,50 +377,6 @@ mod tests {
         assert!((blurry.wall_residual_m - 0.03).abs() < 0.005, "{blurry:?}");
         assert!(sharp.mean_map_entropy < blurry.mean_map_entropy - 0.9);
         assert!(sharp.mean_plane_variance_m2 < blurry.mean_plane_variance_m2 / 5.0);
-    }
-
-    #[test]
-    fn pruned_block_sums_equal_a_scan_of_every_point() {
-        // a 3D cloud with points on cell boundaries (multiples of the cell) and just off them
-        let mut pts = wall(0.02);
-        for i in 0..400 {
-            let t = i as f64 * 0.15 / 4.0;
-            pts.push(Vector3::new(t, 0.15 * (i % 7) as f64, -t));
-            pts.push(Vector3::new(t + 1e-12, 0.3 - 1e-12, 0.15 * (i % 5) as f64));
-        }
-        let r = 0.3;
-        let b = Buckets::new(&pts, r);
-        let mut block = Vec::new();
-        for q in pts.iter().step_by(37) {
-            b.block(voxel_key(q, b.cell_m), &mut block);
-            let got = Sums::of(&b, &block, q, r * r);
-            // every cell of the block, unpruned, in the same order
-            let mut want = Sums::default();
-            for c in &block {
-                for p in &b.points[c.start..c.end] {
-                    let d = p - q;
-                    if d.norm_squared() <= r * r {
-                        want.n += 1;
-                        want.s1 += d;
-                        let [x, y, z] = [d.x, d.y, d.z];
-                        for (m, v) in
-                            want.s2
-                                .iter_mut()
-                                .zip([x * x, x * y, x * z, y * y, y * z, z * z])
-                        {
-                            *m += v;
-                        }
-                    }
-                }
-            }
-            // and the block holds every neighbour of the whole cloud
-            let all = pts
-                .iter()
-                .filter(|p| (*p - q).norm_squared() <= r * r)
-                .count();
-            assert_eq!((got.n, got.s1, got.s2), (want.n, want.s1, want.s2));
-            assert_eq!(got.n, all);
-        }
     }
 
     #[test]

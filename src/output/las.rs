@@ -14,12 +14,15 @@
 use super::{MapCloud, atomic};
 use crate::{Error, Result};
 use las::point::Format;
-use las::{Builder, Point, Transform, Vector, Version, Writer};
+use las::{Builder, Point, PointDataBuilder, Transform, Vector, Version, Writer};
 use std::io::BufWriter;
 use std::path::Path;
 
 /// Coordinate resolution, metres.
 pub const SCALE_M: f64 = 0.001;
+/// Points handed to the LAZ compressor at a time: 8 of its 50 000-point chunks.
+const SLAB_POINTS: usize = 400_000;
+
 /// The fixed creation year written to every header.
 pub const CREATION_YEAR: u16 = 2024;
 
@@ -97,10 +100,21 @@ pub fn write(path: &Path, cloud: &MapCloud) -> Result<()> {
     let header = header(path, cloud, compressed)?;
     atomic::write_via_path(path, |tmp| {
         let file = std::fs::File::create(tmp).map_err(|e| Error::io(tmp, e))?;
+        let slab = PointDataBuilder::new().for_header(&header);
         let mut w = Writer::new(BufWriter::new(file), header).map_err(|e| las_error(path, e))?;
-        for (p, intensity, t, sensor) in cloud.iter() {
-            w.write_point(point(p, intensity, t.as_secs_f64(), sensor))
+        // Slabs of whole LAZ chunks: the chunks of a slab are compressed on all threads (each
+        // chunk on its own, written in order, so the file does not depend on the thread count),
+        // and a slab stays small beside the map.
+        let mut points = cloud
+            .iter()
+            .map(|(p, intensity, t, sensor)| point(p, intensity, t.as_secs_f64(), sensor))
+            .peekable();
+        while points.peek().is_some() {
+            let data = slab
+                .clone()
+                .build_from_points(points.by_ref().take(SLAB_POINTS))
                 .map_err(|e| las_error(path, e))?;
+            w.write_points(&data).map_err(|e| las_error(path, e))?;
         }
         let mut inner = w.into_inner().map_err(|e| las_error(path, e))?;
         std::io::Write::flush(&mut inner).map_err(|e| Error::io(tmp, e))
