@@ -82,8 +82,8 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
     Ok(written)
 }
 
-/// Writes `<stem>.ply` and `<stem>.laz` (side by side: LAZ compression is single-threaded);
-/// returns both paths.
+/// Writes `<stem>.ply` and `<stem>.laz` side by side (the PLY is one sequential write; the LAZ
+/// compresses its chunks on the other threads); returns both paths.
 fn write_map(dir: &Path, stem: &str, cloud: &super::MapCloud) -> Result<Vec<PathBuf>> {
     let ply = dir.join(format!("{stem}.ply"));
     let laz = dir.join(format!("{stem}.laz"));
