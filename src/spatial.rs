@@ -153,6 +153,25 @@ fn closed_form_eigen(centroid: Vector3<f64>, cov: Matrix3<f64>) -> Option<Scatte
     })
 }
 
+/// The scatter (covariance) matrix `E[p p^T] - E[p] E[p]^T` of `n` points from the sums of
+/// their coordinates and of their products, `[x, y, z, xx, xy, xz, yy, yz, zz]`: the form every
+/// moment-sum structure (channel windows, voxel cells, radius neighbourhoods) ends in.
+pub fn scatter_of_sums(n: f64, sums: [f64; 9]) -> Matrix3<f64> {
+    let [x, y, z, xx, xy, xz, yy, yz, zz] = sums.map(|v| v / n);
+    let (sxy, sxz, syz) = (xy - x * y, xz - x * z, yz - y * z);
+    Matrix3::new(
+        xx - x * x,
+        sxy,
+        sxz,
+        sxy,
+        yy - y * y,
+        syz,
+        sxz,
+        syz,
+        zz - z * z,
+    )
+}
+
 /// Eigenvalues of a symmetric positive semi-definite 3x3 matrix (a scatter matrix), descending.
 ///
 /// The largest root of the characteristic polynomial `l^3 - a l^2 + b l - c` by Newton's method

@@ -10,7 +10,7 @@
 
 use crate::error::{Error, Result};
 use crate::registration::covariance::sorted_eigen;
-use crate::spatial::voxel_key;
+use crate::spatial::{scatter_of_sums, voxel_key};
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
@@ -155,10 +155,11 @@ impl Sums {
         s
     }
 
-    /// The second-moment matrix `sum d d^T`.
-    fn second_moments(&self) -> Matrix3<f64> {
+    /// The scatter matrix of the neighbours (`n > 0`).
+    fn scatter(&self) -> Matrix3<f64> {
         let [xx, xy, xz, yy, yz, zz] = self.s2;
-        Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
+        let s = &self.s1;
+        scatter_of_sums(self.n as f64, [s.x, s.y, s.z, xx, xy, xz, yy, yz, zz])
     }
 }
 
@@ -167,9 +168,7 @@ fn point_stats(sums: &Sums, prm: &MapQualityParams) -> Option<(f64, f64, bool)> 
     if sums.n < prm.min_neighbors.max(4) {
         return None;
     }
-    let n = sums.n as f64;
-    let mean = sums.s1 / n;
-    let cov = sums.second_moments() / n - mean * mean.transpose();
+    let cov = sums.scatter();
     let det = cov.determinant();
     if !(det > 0.0 && det.is_finite()) {
         return None;

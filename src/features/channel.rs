@@ -2,7 +2,7 @@
 //! per-sector caps. See the parent module docs for the method.
 
 use super::FeatureLabel;
-use crate::spatial::sym3_eigenvalues;
+use crate::spatial::{scatter_of_sums, sym3_eigenvalues};
 use nalgebra::{Matrix3, Vector3};
 
 /// The per-channel thresholds, shared by both LiDAR kinds (built from their params).
@@ -131,20 +131,7 @@ impl<'a> Prefix<'a> {
     fn window(&self, lo: usize, hi: usize) -> Option<Window> {
         let n = (hi + 1).checked_sub(lo)? as f64;
         let (a, b) = (self.sums.get(hi + 1)?, self.sums.get(lo)?);
-        let m: [f64; 9] = std::array::from_fn(|k| (a[k] - b[k]) / n);
-        let [x, y, z, xx, xy, xz, yy, yz, zz] = m;
-        let (sxy, sxz, syz) = (xy - x * y, xz - x * z, yz - y * z);
-        let scatter = Matrix3::new(
-            xx - x * x,
-            sxy,
-            sxz,
-            sxy,
-            yy - y * y,
-            syz,
-            sxz,
-            syz,
-            zz - z * z,
-        );
+        let scatter = scatter_of_sums(n, std::array::from_fn(|k| a[k] - b[k]));
         let dir = (self.pts.get(hi)?.p - self.pts.get(lo)?.p).try_normalize(1e-12)?;
         Some(Window { scatter, dir })
     }

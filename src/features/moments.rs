@@ -16,7 +16,7 @@
 //! `E[p p^T] - E[p] E[p]^T`. Over at most 200 m of range the cancellation error of that form is
 //! far below the squared range noise.
 
-use crate::spatial::sym3_eigenvalues;
+use crate::spatial::{scatter_of_sums, sym3_eigenvalues};
 use nalgebra::{Matrix3, Vector3};
 use rustc_hash::FxHashMap;
 
@@ -57,21 +57,9 @@ impl Moments {
 
     /// `E[p p^T] - E[p] E[p]^T` (`n > 0`).
     fn scatter(&self) -> Matrix3<f64> {
-        let n = f64::from(self.n);
-        let m = self.s1 / n;
-        let [xx, xy, xz, yy, yz, zz] = self.s2.map(|v| v / n);
-        let (sxy, sxz, syz) = (xy - m.x * m.y, xz - m.x * m.z, yz - m.y * m.z);
-        Matrix3::new(
-            xx - m.x * m.x,
-            sxy,
-            sxz,
-            sxy,
-            yy - m.y * m.y,
-            syz,
-            sxz,
-            syz,
-            zz - m.z * m.z,
-        )
+        let [xx, xy, xz, yy, yz, zz] = self.s2;
+        let s = &self.s1;
+        scatter_of_sums(f64::from(self.n), [s.x, s.y, s.z, xx, xy, xz, yy, yz, zz])
     }
 }
 
