@@ -21,7 +21,7 @@ use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// Parameters of [`estimate`].
+/// Parameters of [`select_pairs`] and [`estimate_pairs`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TimeOffsetParams {
@@ -416,27 +416,6 @@ pub fn select_pairs(
         .into_iter()
         .filter_map(|(a, b)| Some((a, b, (mean(a)?, mean(b)?))))
         .collect()
-}
-
-/// Estimates the clock offset of the LiDAR whose time-sorted `scans` are given. `moving` says
-/// whether a scan (by its point times) lies in the motion part of the recording;
-/// `initial_offset_s` centres the search. [`select_pairs`] then [`estimate_pairs`].
-pub fn estimate(
-    name: &str,
-    scans: &[&LidarScan],
-    body_from_lidar: &Pose,
-    track: &GyroTrack,
-    moving: &dyn Fn(&ScanTimes) -> bool,
-    initial_offset_s: f64,
-    p: &TimeOffsetParams,
-) -> Result<TimeOffsetEstimate> {
-    let times: Vec<Option<ScanTimes>> = scans.iter().map(|s| ScanTimes::of(s)).collect();
-    let pairs: Vec<(&LidarScan, &LidarScan, (f64, f64))> =
-        select_pairs(&times, moving, track, initial_offset_s, p)
-            .into_iter()
-            .filter_map(|(a, b, t)| Some((*scans.get(a)?, *scans.get(b)?, t)))
-            .collect();
-    estimate_pairs(name, &pairs, body_from_lidar, track, initial_offset_s, p)
 }
 
 /// Estimates the clock offset of one LiDAR from the sweep pairs [`select_pairs`] picked (each
