@@ -171,10 +171,13 @@ impl GlobalMap {
         let mut seen = FxHashSet::default();
         let mut cloud = MapCloud::default();
         let batches: Vec<&[Pose]> = self.world_from_body.chunks(BATCH).collect();
-        let mut next = match batches.first() {
-            Some(poses) => Some(self.place_batch(0, poses, sensor)?),
-            None => None,
+        let place = |b: usize| {
+            batches
+                .get(b)
+                .map(|poses| self.place_batch(b * BATCH, poses, sensor))
+                .transpose()
         };
+        let mut next = place(0)?;
         for b in 0..batches.len() {
             let Some(placed) = next.take() else { break };
             let claim = || {
@@ -184,13 +187,7 @@ impl GlobalMap {
                     }
                 }
             };
-            let following = || {
-                batches
-                    .get(b + 1)
-                    .map(|poses| self.place_batch((b + 1) * BATCH, poses, sensor))
-                    .transpose()
-            };
-            next = rayon::join(claim, following).1?;
+            next = rayon::join(claim, || place(b + 1)).1?;
         }
         Ok(cloud)
     }
