@@ -103,8 +103,8 @@ impl Buckets {
         }
     }
 
-    /// The point ranges of the block around `key`.
-    fn block(&self, key: [i64; 3], out: &mut Vec<(usize, usize)>) {
+    /// The cells of the block around `key`: lower corner and point range.
+    fn block(&self, key: [i64; 3], out: &mut Vec<BlockCell>) {
         out.clear();
         for dx in -REACH..=REACH {
             for dy in -REACH..=REACH {
@@ -115,14 +115,29 @@ impl Buckets {
                         key[1].saturating_add(dy),
                         key[2].saturating_add(dz),
                     ];
-                    if let Some(&r) = self.cells.get(&k) {
-                        out.push(r);
+                    if let Some(&range) = self.cells.get(&k) {
+                        out.push(BlockCell {
+                            lo: k.map(|c| c as f64 * self.cell_m),
+                            range,
+                        });
                     }
                 }
             }
         }
     }
 }
+
+/// A cell of a query's block: its lower corner (m) and its points' range in `Buckets::points`.
+struct BlockCell {
+    lo: [f64; 3],
+    range: (usize, usize),
+}
+
+/// Slack on the distance from a query to a cell's box before the cell is skipped, relative to
+/// the coordinate's magnitude (1 m at least): far above the rounding of the cell bounds
+/// (`floor(x / cell_m)`, then `key * cell_m`) and of the distances, so a skipped cell never
+/// holds a point the distance test would have taken, even at UTM-sized coordinates.
+const CELL_SKIP_SLACK_REL: f64 = 1e-9;
 
 /// Count and moments (about the query point) of the points within the radius.
 #[derive(Default)]
@@ -134,9 +149,24 @@ struct Sums {
 }
 
 impl Sums {
-    fn of(buckets: &Buckets, block: &[(usize, usize)], q: &Vector3<f64>, r2: f64) -> Sums {
+    /// Cells of the block farther than the radius from `q` are skipped (a sphere fills
+    /// about a third of its 5 x 5 x 5 block): the sums equal those over the whole block.
+    fn of(buckets: &Buckets, block: &[BlockCell], q: &Vector3<f64>, r2: f64) -> Sums {
         let mut s = Sums::default();
-        for &(a, b) in block {
+        let cell_m = buckets.cell_m;
+        for cell in block {
+            let mut gap2 = 0.0;
+            for (lo, x) in cell.lo.iter().zip(q.iter()) {
+                let slack = CELL_SKIP_SLACK_REL * x.abs().max(1.0);
+                let gap = (lo - x).max(x - (lo + cell_m)) - slack;
+                if gap > 0.0 {
+                    gap2 += gap * gap;
+                }
+            }
+            if gap2 > r2 {
+                continue;
+            }
+            let (a, b) = cell.range;
             for p in buckets.points.get(a..b).unwrap_or(&[]) {
                 let d = p - q;
                 if d.norm_squared() <= r2 {

@@ -54,7 +54,9 @@ pub(crate) struct PointEval {
     pub bend: f64,
     /// Edge label (line or break), if any.
     pub label: Option<FeatureLabel>,
-    /// Plane score (smaller = flatter) if the point is a plane.
+    /// Plane score (smaller = flatter) if the point is a plane. Along a spinning ring it is
+    /// only computed where the per-sector cap ranks the planes (see [`rank_planes`]): in a
+    /// sector within its cap every plane is kept and the score is 0.
     pub plane_score: Option<f64>,
     /// Neighbours used on each side (adapted to the point spacing).
     pub half: usize,
@@ -73,6 +75,8 @@ const STRAIGHT_SIGMAS: f64 = 1.5;
 /// A window is bent if its RMS deviation exceeds this many sigmas. A 90-degree corner with
 /// arms of length `a` has `l2 = a^2 / 24`: with sigma = 3 cm, arms of 0.4 m clear 2 sigma.
 const BENT_SIGMAS: f64 = 2.0;
+// A window straight within `STRAIGHT_SIGMAS` is never bent (`scatter_test` relies on it).
+const _: () = assert!(STRAIGHT_SIGMAS <= BENT_SIGMAS);
 
 /// Power-iteration steps of [`Prefix::principal_line`]: the chord starts within a few degrees
 /// of the principal direction and each step shrinks the error by `l2 / l1 < arm_max_ratio`.
@@ -210,6 +214,7 @@ pub(crate) fn analyze(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<PointEval> 
         scatter_test(pts, &seg, &prefix, cfg, i, &mut ev);
     }
     suppress_non_max_lines(&mut ev);
+    rank_planes(&seg, &prefix, cfg, &mut ev);
     ev
 }
 
@@ -415,16 +420,28 @@ fn scatter_test(
         return;
     };
     let Some(e) = ev.get_mut(i) else { return };
-    // A solid-state run's planes are decided in 3D (`features::Neighbourhood`): it needs its
-    // eigenvalues only if it may be a line edge (or is a break, ranked by its bend). That skips
-    // the eigenvalues for most of its points.
-    if cfg.plane_max_ratio == f64::INFINITY
-        && e.label.is_none()
-        && window.surely_straight(cfg.edge_min_ratio, BENT_SIGMAS * cfg.noise_m)
-    {
-        e.grazing = is_grazing(pts, i, &window.dir, cfg);
-        e.usable = !e.grazing && !e.occluded;
-        return;
+    // A point that is not a break needs its eigenvalues only if it may be a line edge: a
+    // solid-state run's planes are decided in 3D (`features::Neighbourhood`), and a spinning
+    // ring's clearly straight window is a plane whose score only a full sector asks for
+    // ([`rank_planes`]). That skips the eigenvalues for most points.
+    if e.label.is_none() {
+        let along_channel = cfg.plane_max_ratio != f64::INFINITY;
+        // (a plane window is then straight within the looser line-edge bound too, so it
+        // cannot be a line edge: `STRAIGHT_SIGMAS <= BENT_SIGMAS`, and the ratios are checked)
+        let plane = along_channel
+            && cfg.edge_min_ratio >= cfg.plane_max_ratio
+            && window.surely_straight(cfg.plane_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m);
+        if plane
+            || (!along_channel
+                && window.surely_straight(cfg.edge_min_ratio, BENT_SIGMAS * cfg.noise_m))
+        {
+            e.grazing = is_grazing(pts, i, &window.dir, cfg);
+            e.usable = !e.grazing && !e.occluded;
+            if plane && e.usable {
+                e.plane_score = Some(UNRANKED);
+            }
+            return;
+        }
     }
     let Some(fit) = window.fit() else {
         return;
@@ -448,6 +465,47 @@ fn scatter_test(
     } else if fit.is_straight(cfg.plane_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m) {
         e.plane_score = Some(e.bend);
     }
+}
+
+/// The plane score of a plane found without its eigenvalues ([`scatter_test`]), until a full
+/// sector needs the real one ([`rank_planes`]).
+const UNRANKED: f64 = -1.0;
+
+/// Gives the planes found without eigenvalues their score (`l2 / l1` of the centred window,
+/// as [`scatter_test`] computes it) in the sectors where [`select`] ranks planes, those with
+/// more plane candidates than `max_planes_per_sector`; elsewhere every plane is kept whatever
+/// its score, and the unranked ones get 0.
+fn rank_planes(seg: &[usize], prefix: &Prefix, cfg: &ChannelConfig, ev: &mut [PointEval]) {
+    if cfg.plane_max_ratio == f64::INFINITY {
+        return; // solid-state: planes are decided (and scored) in 3D
+    }
+    let n = ev.len();
+    for s in 0..cfg.sectors {
+        let (lo, hi) = (n * s / cfg.sectors, n * (s + 1) / cfg.sectors);
+        let Some(sector) = ev.get_mut(lo..hi) else {
+            continue;
+        };
+        let is_plane = |e: &PointEval| e.label.is_none() && e.plane_score.is_some();
+        let full = sector.iter().filter(|e| is_plane(e)).count() > cfg.max_planes_per_sector;
+        for (j, e) in sector.iter_mut().enumerate() {
+            if e.plane_score != Some(UNRANKED) {
+                continue;
+            }
+            e.plane_score = Some(if full {
+                window_bend(seg, prefix, lo + j, e.half).unwrap_or(0.0)
+            } else {
+                0.0
+            });
+        }
+    }
+}
+
+/// `l2 / l1` of the centred window of point `i` with `half` neighbours per side.
+fn window_bend(seg: &[usize], prefix: &Prefix, i: usize, half: usize) -> Option<f64> {
+    let left = arm_range(seg, i, half, true)?;
+    let right = arm_range(seg, i, half, false)?;
+    let fit = prefix.line_fit(left.0, right.1)?;
+    Some(fit.l2 / fit.l1)
 }
 
 /// The corner a line edge marks, between the samples: the point nearest to both arms' lines
