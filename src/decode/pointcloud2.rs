@@ -182,6 +182,80 @@ impl FieldReader {
     }
 }
 
+/// How a point's fields are read: [`FieldReader`] for any datatype and byte order, or a reader
+/// fixed at compile time to the one the common layouts use (the Velodyne driver's x, y, z,
+/// intensity `f32`, ring `u16`, time `f32`, little-endian), which skips the per-point datatype
+/// dispatch. Both give the same value for the same bytes.
+trait Read: Copy {
+    fn f64(self, p: &[u8]) -> f64;
+    fn f32(self, p: &[u8]) -> f32;
+}
+
+impl Read for FieldReader {
+    #[inline(always)]
+    fn f64(self, p: &[u8]) -> f64 {
+        self.get(p)
+    }
+    #[inline(always)]
+    fn f32(self, p: &[u8]) -> f32 {
+        self.get_f32(p)
+    }
+}
+
+/// A little-endian `f32` at this offset.
+#[derive(Clone, Copy, Debug)]
+struct F32Le(usize);
+
+impl Read for F32Le {
+    #[inline(always)]
+    fn f64(self, p: &[u8]) -> f64 {
+        f64::from(self.f32(p))
+    }
+    #[inline(always)]
+    fn f32(self, p: &[u8]) -> f32 {
+        p.get(self.0..self.0 + 4)
+            .and_then(|b| <[u8; 4]>::try_from(b).ok())
+            .map_or(0.0, f32::from_le_bytes)
+    }
+}
+
+/// A little-endian `u16` at this offset.
+#[derive(Clone, Copy, Debug)]
+struct U16Le(usize);
+
+impl Read for U16Le {
+    #[inline(always)]
+    fn f64(self, p: &[u8]) -> f64 {
+        f64::from(
+            p.get(self.0..self.0 + 2)
+                .and_then(|b| <[u8; 2]>::try_from(b).ok())
+                .map_or(0, u16::from_le_bytes),
+        )
+    }
+    #[inline(always)]
+    fn f32(self, p: &[u8]) -> f32 {
+        self.f64(p) as f32
+    }
+}
+
+impl FieldReader {
+    /// The fixed reader for this field when it is stored as `want` in little-endian order.
+    fn fixed<R>(self, want: Datatype, make: impl Fn(usize) -> R) -> Option<R> {
+        (self.datatype == want && !self.big_endian).then(|| make(self.offset))
+    }
+}
+
+/// The fields of a point, each read by `C` (coordinates and intensity), `R` (ring) or `T` (time).
+#[derive(Clone, Copy, Debug)]
+struct Fields<C, R, T> {
+    x: C,
+    y: C,
+    z: C,
+    intensity: Option<C>,
+    ring: Option<R>,
+    time: Option<T>,
+}
+
 /// The fields this decoder uses, resolved against the message's table.
 #[derive(Clone, Debug)]
 pub struct Layout {
@@ -262,6 +336,36 @@ impl Layout {
         })
     }
 
+    /// Every field read through [`FieldReader`].
+    fn generic(&self) -> Fields<FieldReader, FieldReader, FieldReader> {
+        Fields {
+            x: self.x,
+            y: self.y,
+            z: self.z,
+            intensity: self.intensity,
+            ring: self.ring,
+            time: self.time.map(|(f, _)| f),
+        }
+    }
+
+    /// The fields with fixed readers, when every present one is stored as the Velodyne driver
+    /// stores it (coordinates and intensity `f32`, ring `u16`, time `f32`, little-endian).
+    fn fixed(&self) -> Option<Fields<F32Le, U16Le, F32Le>> {
+        let c = |f: FieldReader| f.fixed(Datatype::F32, F32Le);
+        // an absent field stays absent; a present one must have its fixed reader
+        fn opt<R>(f: Option<Option<R>>) -> Option<Option<R>> {
+            f.map_or(Some(None), |f| f.map(Some))
+        }
+        Some(Fields {
+            x: c(self.x)?,
+            y: c(self.y)?,
+            z: c(self.z)?,
+            intensity: opt(self.intensity.map(c))?,
+            ring: opt(self.ring.map(|f| f.fixed(Datatype::U16, U16Le)))?,
+            time: opt(self.time.map(|(f, _)| c(f)))?,
+        })
+    }
+
     /// Which time source a point of this layout gets (for `timestamp`, looks at a value).
     fn time_source(&self, sample: Option<&[u8]>) -> TimeSource {
         match self.time {
@@ -328,16 +432,18 @@ pub fn decode(r: WireReader<'_>, sensor: SensorId) -> DecodeResult<DecodedScan> 
     let time_source = layout.time_source(first);
     let n = cloud.width as usize * cloud.height as usize;
     let mut points = Vec::with_capacity(n);
-    let mut skipped = 0;
     let stamp = cloud.header_stamp;
-    for row in rows {
-        for p in row.chunks_exact(step.max(1)) {
-            match point(&layout, p, stamp, time_source) {
-                Some(pt) => points.push(pt),
-                None => skipped += 1,
-            }
-        }
-    }
+    let skipped = match layout.fixed() {
+        Some(f) => decode_rows(rows, step, &f, stamp, time_source, &mut points),
+        None => decode_rows(
+            rows,
+            step,
+            &layout.generic(),
+            stamp,
+            time_source,
+            &mut points,
+        ),
+    };
     Ok(DecodedScan {
         scan: LidarScan {
             sensor,
@@ -349,28 +455,54 @@ pub fn decode(r: WireReader<'_>, sensor: SensorId) -> DecodeResult<DecodedScan> 
     })
 }
 
+/// Appends the points of `rows` to `points`; returns how many were skipped (not finite).
+fn decode_rows<'a, C: Read, R: Read, T: Read>(
+    rows: impl Iterator<Item = &'a [u8]>,
+    step: usize,
+    f: &Fields<C, R, T>,
+    stamp: Stamp,
+    src: TimeSource,
+    points: &mut Vec<LidarPoint>,
+) -> usize {
+    let mut skipped = 0;
+    for row in rows {
+        for p in row.chunks_exact(step.max(1)) {
+            match point(f, p, stamp, src) {
+                Some(pt) => points.push(pt),
+                None => skipped += 1,
+            }
+        }
+    }
+    skipped
+}
+
 /// One point, or `None` when a coordinate is not finite (non-dense clouds pad with NaN).
 #[inline(always)]
-fn point(l: &Layout, p: &[u8], stamp: Stamp, src: TimeSource) -> Option<LidarPoint> {
-    let xyz = [l.x.get_f32(p), l.y.get_f32(p), l.z.get_f32(p)];
+fn point<C: Read, R: Read, T: Read>(
+    l: &Fields<C, R, T>,
+    p: &[u8],
+    stamp: Stamp,
+    src: TimeSource,
+) -> Option<LidarPoint> {
+    let xyz = [l.x.f32(p), l.y.f32(p), l.z.f32(p)];
     if !xyz.iter().all(|v| v.is_finite()) {
         return None;
     }
     let t = match (l.time, src) {
         // Saturating: a garbage time field gives an absurd time (caught by sync), not a panic.
-        (Some((f, _)), TimeSource::RelativeNanos) => Stamp(stamp.0.saturating_add(f.get(p) as i64)),
-        (Some((f, _)), TimeSource::RelativeSeconds) => {
-            Stamp(stamp.0.saturating_add(round_ns(f.get(p) * 1e9)))
+        (Some(f), TimeSource::RelativeNanos) => Stamp(stamp.0.saturating_add(f.f64(p) as i64)),
+        (Some(f), TimeSource::RelativeSeconds) => {
+            Stamp(stamp.0.saturating_add(round_ns(f.f64(p) * 1e9)))
         }
-        (Some((f, _)), TimeSource::AbsoluteNanos) => Stamp(round_ns(f.get(p))),
-        (Some((f, _)), TimeSource::AbsoluteSeconds) => abs_secs_to_stamp(f.get(p)),
+        (Some(f), TimeSource::AbsoluteNanos) => Stamp(round_ns(f.f64(p))),
+        (Some(f), TimeSource::AbsoluteSeconds) => abs_secs_to_stamp(f.f64(p)),
         _ => stamp,
     };
     Some(LidarPoint {
         xyz,
-        intensity: l.intensity.map_or(0.0, |f| f.get_f32(p)),
+        intensity: l.intensity.map_or(0.0, |f| f.f32(p)),
         t,
-        ring: l.ring.map_or(0, |f| f.get(p).clamp(0.0, 65535.0) as u16),
+        ring: l.ring.map_or(0, |f| f.f64(p).clamp(0.0, 65535.0) as u16),
     })
 }
 
@@ -435,18 +567,117 @@ mod tests {
         }
     }
 
-    /// A hand-built ROS 1 cloud with the integer datatypes the fixtures do not cover.
-    #[test]
-    fn every_datatype_and_organized_rows() {
+    /// The ROS 1 bytes of a PointCloud2 up to its data length: stamp `sec`, `height` x `width`
+    /// points, `fields` (name, offset, datatype), little-endian; the caller appends `data_len`
+    /// bytes of data and the `is_dense` byte.
+    fn ros1_cloud_head(
+        sec: u32,
+        (height, width): (u32, u32),
+        fields: &[(&str, u32, u8)],
+        (point_step, row_step, data_len): (u32, u32, u32),
+    ) -> Vec<u8> {
         let mut b = Vec::new();
         let u32le = |b: &mut Vec<u8>, v: u32| b.extend_from_slice(&v.to_le_bytes());
         u32le(&mut b, 1); // seq
-        u32le(&mut b, 100); // sec
+        u32le(&mut b, sec);
         u32le(&mut b, 0); // nsec
         u32le(&mut b, 0); // frame_id ""
-        u32le(&mut b, 2); // height
-        u32le(&mut b, 1); // width
-        let fields: [(&str, u32, u8); 6] = [
+        u32le(&mut b, height);
+        u32le(&mut b, width);
+        u32le(&mut b, fields.len() as u32);
+        for (name, off, dt) in fields {
+            u32le(&mut b, name.len() as u32);
+            b.extend_from_slice(name.as_bytes());
+            u32le(&mut b, *off);
+            b.push(*dt);
+            u32le(&mut b, 1);
+        }
+        b.push(0); // little-endian
+        u32le(&mut b, point_step);
+        u32le(&mut b, row_step);
+        u32le(&mut b, data_len);
+        b
+    }
+
+    /// The Velodyne layout's fixed readers give what the generic ones give, point for point
+    /// (times negative and positive, NaN padding, odd values in every field).
+    #[test]
+    fn fixed_readers_match_generic_ones() {
+        let n = 257u32;
+        let fields = [
+            ("x", 0, 7),
+            ("y", 4, 7),
+            ("z", 8, 7),
+            ("intensity", 16, 7),
+            ("ring", 20, 4),
+            ("time", 24, 7),
+        ];
+        let mut b = ros1_cloud_head(1_700_000_000, (1, n), &fields, (32, 32 * n, 32 * n));
+        let mut rnd = crate::spatial::uniform(7);
+        for i in 0..n {
+            let mut p = [0u8; 32];
+            let mut put = |at: usize, v: &[u8]| p[at..at + v.len()].copy_from_slice(v);
+            let x = if i % 17 == 3 {
+                f32::NAN
+            } else {
+                (rnd() * 200.0) as f32
+            };
+            put(0, &x.to_le_bytes());
+            put(4, &((rnd() * 1e-3) as f32).to_le_bytes());
+            put(8, &((rnd() * 7e4) as f32).to_le_bytes());
+            put(16, &(((rnd() + 0.5) * 255.0) as f32).to_le_bytes());
+            put(20, &((i * 977) as u16).to_le_bytes());
+            put(24, &((rnd() * 0.2 - 0.05) as f32).to_le_bytes());
+            b.extend_from_slice(&p);
+        }
+        b.push(1);
+        let cloud = parse(WireReader::ros1(&b)).unwrap();
+        let layout = Layout::resolve(&cloud).unwrap();
+        let fixed = layout
+            .fixed()
+            .expect("the Velodyne layout has fixed readers");
+        let src = layout.time_source(cloud.data.get(..32));
+        assert_eq!(src, TimeSource::RelativeSeconds);
+        let rows = || std::iter::once(cloud.data);
+        let (mut a, mut g) = (Vec::new(), Vec::new());
+        let skipped = decode_rows(rows(), 32, &fixed, cloud.header_stamp, src, &mut a);
+        assert_eq!(
+            skipped,
+            decode_rows(
+                rows(),
+                32,
+                &layout.generic(),
+                cloud.header_stamp,
+                src,
+                &mut g
+            )
+        );
+        assert_eq!(skipped, 15); // i = 3, 20, ..., 241
+        assert_eq!(a.len(), 242);
+        for (p, q) in a.iter().zip(&g) {
+            assert_eq!(p.xyz.map(f32::to_bits), q.xyz.map(f32::to_bits));
+            assert_eq!(
+                (p.intensity.to_bits(), p.t, p.ring),
+                (q.intensity.to_bits(), q.t, q.ring)
+            );
+        }
+        // a big-endian or differently typed field takes the generic readers
+        let mut other = layout.clone();
+        other.ring = other.ring.map(|f| FieldReader {
+            datatype: Datatype::U8,
+            ..f
+        });
+        assert!(other.fixed().is_none());
+        other.ring = None;
+        assert!(other.fixed().is_some());
+        other.x.big_endian = true;
+        assert!(other.fixed().is_none());
+    }
+
+    /// A hand-built ROS 1 cloud with the integer datatypes the fixtures do not cover.
+    #[test]
+    fn every_datatype_and_organized_rows() {
+        let fields = [
             ("x", 0, 1),
             ("y", 1, 3),
             ("z", 3, 5),
@@ -454,18 +685,8 @@ mod tests {
             ("ring", 11, 2),
             ("t", 12, 6),
         ];
-        u32le(&mut b, fields.len() as u32);
-        for (n, off, dt) in fields {
-            u32le(&mut b, n.len() as u32);
-            b.extend_from_slice(n.as_bytes());
-            u32le(&mut b, off);
-            b.push(dt);
-            u32le(&mut b, 1);
-        }
-        b.push(0); // little-endian
-        u32le(&mut b, 16); // point_step
-        u32le(&mut b, 20); // row_step (4 bytes of row padding)
-        u32le(&mut b, 40);
+        // row_step 20: 4 bytes of row padding
+        let mut b = ros1_cloud_head(100, (2, 1), &fields, (16, 20, 40));
         for row in 0..2i32 {
             let mut p = Vec::new();
             p.push((-3 - row) as i8 as u8);
