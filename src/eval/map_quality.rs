@@ -10,7 +10,7 @@
 
 use crate::error::{Error, Result};
 use crate::registration::covariance::sorted_eigen;
-use crate::spatial::{scatter_of_sums, voxel_key};
+use crate::spatial::{VoxelOrder, scatter_of_sums, voxel_key};
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
@@ -77,24 +77,41 @@ const REACH: i64 = 2;
 impl Buckets {
     fn new(points: &[Vector3<f64>], radius_m: f64) -> Buckets {
         let cell_m = radius_m / REACH as f64;
-        let mut keyed: Vec<([i64; 3], usize)> = points
-            .iter()
-            .enumerate()
-            .map(|(i, p)| (voxel_key(p, cell_m), i))
-            .collect();
-        // (key, index) pairs are distinct: any sort, parallel too, gives the one order
-        keyed.par_sort_unstable();
-        let mut cells = FxHashMap::default();
-        let mut start = 0;
-        for run in keyed.chunk_by(|a, b| a.0 == b.0) {
-            if let Some(&(k, _)) = run.first() {
-                cells.insert(k, (start, start + run.len()));
+        let keys: Vec<[i64; 3]> = points.par_iter().map(|p| voxel_key(p, cell_m)).collect();
+        // Grouped by sorting one packed u64 per point (cell, then index: the order a sort of
+        // (key, index) pairs gives, at a quarter of the bytes); keys that do not pack sort the
+        // pairs themselves. `runs`: each cell's key and point count, in that order.
+        let (order, runs): (Vec<usize>, Vec<([i64; 3], usize)>) = match VoxelOrder::new(&keys) {
+            Some(order) => (
+                order.cells().flatten().map(|e| order.index(*e)).collect(),
+                order
+                    .cells()
+                    .filter_map(|c| {
+                        let first = c.first().map(|e| order.index(*e))?;
+                        Some((*keys.get(first)?, c.len()))
+                    })
+                    .collect(),
+            ),
+            None => {
+                let mut keyed: Vec<([i64; 3], usize)> = keys.iter().copied().zip(0..).collect();
+                // (key, index) pairs are distinct: any sort, parallel too, gives the one order
+                keyed.par_sort_unstable();
+                let runs = keyed
+                    .chunk_by(|a, b| a.0 == b.0)
+                    .filter_map(|r| Some((r.first()?.0, r.len())))
+                    .collect();
+                (keyed.into_iter().map(|(_, i)| i).collect(), runs)
             }
-            start += run.len();
+        };
+        let mut cells = FxHashMap::with_capacity_and_hasher(runs.len(), rustc_hash::FxBuildHasher);
+        let mut start = 0;
+        for (k, len) in runs {
+            cells.insert(k, (start, start + len));
+            start += len;
         }
-        let sorted = keyed
+        let sorted = order
             .iter()
-            .filter_map(|&(_, i)| points.get(i).copied())
+            .filter_map(|&i| points.get(i).copied())
             .collect();
         Buckets {
             cell_m,
@@ -394,6 +411,39 @@ mod tests {
             }
         }
         out
+    }
+
+    /// The buckets group points by cell in (cell, input index) order, whether the keys pack
+    /// into the sorted u64 entries or (a far outlier) the pairs are sorted themselves.
+    #[test]
+    fn buckets_group_by_cell_in_input_order() {
+        let mut cloud = wall(0.02);
+        cloud.reverse();
+        let mut far = cloud.clone();
+        far.push(Vector3::new(1e15, -1e15, 5e14));
+        for (name, pts, packs) in [("wall", &cloud, true), ("far outlier", &far, false)] {
+            let b = Buckets::new(pts, 0.3);
+            let keys: Vec<[i64; 3]> = pts.iter().map(|p| voxel_key(p, b.cell_m)).collect();
+            assert_eq!(VoxelOrder::new(&keys).is_some(), packs, "{name}");
+            let mut keyed: Vec<([i64; 3], usize)> = keys.iter().copied().zip(0..).collect();
+            keyed.sort();
+            let want: Vec<Vector3<f64>> = keyed.iter().map(|&(_, i)| pts[i]).collect();
+            assert_eq!(b.points, want, "{name}");
+            let mut start = 0;
+            for run in keyed.chunk_by(|a, c| a.0 == c.0) {
+                assert_eq!(
+                    b.cells.get(&run[0].0),
+                    Some(&(start, start + run.len())),
+                    "{name}"
+                );
+                start += run.len();
+            }
+            assert_eq!(
+                b.cells.len(),
+                keyed.chunk_by(|a, c| a.0 == c.0).count(),
+                "{name}"
+            );
+        }
     }
 
     #[test]
