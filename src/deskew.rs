@@ -40,8 +40,8 @@ pub struct DeskewParams {
     /// Sweep `j` is deskewed from the motion state after sweep `j - 1 - state_lag_sweeps`,
     /// carried forward by the IMU, so its deskew and features can run while the estimator
     /// solves the sweeps in between (`pipeline::front_end`). 0 (the default): from the
-    /// previous sweep's state, no overlap; on 2 cores a lag of 1 was not measurably faster
-    /// (docs/benchmarks.md).
+    /// previous sweep's state, no overlap; on 2 cores a lag of 1 saved ~5 % of the wall time
+    /// and moved the accuracy both ways (docs/benchmarks.md, sixteenth session).
     pub state_lag_sweeps: usize,
 }
 

@@ -15,8 +15,9 @@
 //! (solid-state planes), where the lagged deskew differs from the current one by the velocity
 //! difference times at most one sweep (about a centimetre at 0.1 m/s). `state_lag_sweeps = 0`,
 //! the default, waits for the previous sweep's state: no overlap, outputs identical to a serial
-//! run. On this 2-core machine a lag of 1 was not measurably faster (the rayon workers already
-//! keep both cores busy; docs/benchmarks.md), so it stays an option for larger machines.
+//! run. On this 2-core machine a lag of 1 saved about 5 % of the office's wall time (not its CPU
+//! time) while its end-to-end error grew 0.65 -> 2.02 cm (corridor and hall improved;
+//! docs/benchmarks.md, sixteenth session), so it stays an option for larger machines.
 //!
 //! Determinism: the state a sweep is deskewed from is fixed by the sweep's index, never by
 //! which thread is ahead, so the outputs do not depend on the interleaving.
