@@ -82,16 +82,18 @@ impl Buckets {
         // (key, index) pairs gives, at a quarter of the bytes); keys that do not pack sort the
         // pairs themselves. `runs`: each cell's key and point count, in that order.
         let (order, runs): (Vec<usize>, Vec<([i64; 3], usize)>) = match VoxelOrder::new(&keys) {
-            Some(order) => (
-                order.cells().flatten().map(|e| order.index(*e)).collect(),
-                order
-                    .cells()
-                    .filter_map(|c| {
-                        let first = c.first().map(|e| order.index(*e))?;
-                        Some((*keys.get(first)?, c.len()))
-                    })
-                    .collect(),
-            ),
+            Some(order) => {
+                let mut by_cell = Vec::with_capacity(keys.len());
+                let mut runs = Vec::new();
+                for cell in order.cells() {
+                    let start = by_cell.len();
+                    by_cell.extend(cell.iter().map(|e| order.index(*e)));
+                    if let Some(k) = by_cell.get(start).and_then(|&i| keys.get(i)) {
+                        runs.push((*k, cell.len()));
+                    }
+                }
+                (by_cell, runs)
+            }
             None => {
                 let mut keyed: Vec<([i64; 3], usize)> = keys.iter().copied().zip(0..).collect();
                 // (key, index) pairs are distinct: any sort, parallel too, gives the one order

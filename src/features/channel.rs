@@ -35,6 +35,21 @@ pub(crate) struct ChannelConfig {
     pub use_breaks: bool,
 }
 
+impl ChannelConfig {
+    /// Planes are decided along the channel (a spinning ring); an infinite `plane_max_ratio`
+    /// leaves them to the sweep's 3D neighbourhood (solid-state, `features::Neighbourhood`).
+    fn planes_along_channel(&self) -> bool {
+        self.plane_max_ratio != f64::INFINITY
+    }
+
+    /// The index ranges `lo..hi` of the sectors of a channel of `n` points, in order: the
+    /// sectors every per-sector cap counts in.
+    pub(crate) fn sector_ranges(&self, n: usize) -> impl Iterator<Item = (usize, usize)> {
+        let sectors = self.sectors;
+        (0..sectors).map(move |s| (n * s / sectors, n * (s + 1) / sectors))
+    }
+}
+
 /// A valid point of a channel: position in the sensor frame, range, index in the input.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct ChannelPt {
@@ -67,6 +82,13 @@ pub(crate) struct PointEval {
     /// the edge is somewhere in a gap of one spacing `s` (`s / sqrt(12)` about its refined
     /// position, `s / sqrt(3)` RMS about a raw break's sample); 0 for a refined line edge.
     pub spread_m: f64,
+}
+
+impl PointEval {
+    /// A plane candidate of [`select`] (a plane that is not an edge).
+    fn is_plane(&self) -> bool {
+        self.label.is_none() && self.plane_score.is_some()
+    }
 }
 
 /// A run is straight if its RMS deviation from a line (sqrt of `l2`) stays within this many
@@ -425,7 +447,7 @@ fn scatter_test(
     // ring's clearly straight window is a plane whose score only a full sector asks for
     // ([`rank_planes`]). That skips the eigenvalues for most points.
     if e.label.is_none() {
-        let along_channel = cfg.plane_max_ratio != f64::INFINITY;
+        let along_channel = cfg.planes_along_channel();
         // (a plane window is then straight within the looser line-edge bound too, so it
         // cannot be a line edge: `STRAIGHT_SIGMAS <= BENT_SIGMAS`, and the ratios are checked)
         let plane = along_channel
@@ -476,17 +498,14 @@ const UNRANKED: f64 = -1.0;
 /// more plane candidates than `max_planes_per_sector`; elsewhere every plane is kept whatever
 /// its score, and the unranked ones get 0.
 fn rank_planes(seg: &[usize], prefix: &Prefix, cfg: &ChannelConfig, ev: &mut [PointEval]) {
-    if cfg.plane_max_ratio == f64::INFINITY {
+    if !cfg.planes_along_channel() {
         return; // solid-state: planes are decided (and scored) in 3D
     }
-    let n = ev.len();
-    for s in 0..cfg.sectors {
-        let (lo, hi) = (n * s / cfg.sectors, n * (s + 1) / cfg.sectors);
+    for (lo, hi) in cfg.sector_ranges(ev.len()) {
         let Some(sector) = ev.get_mut(lo..hi) else {
             continue;
         };
-        let is_plane = |e: &PointEval| e.label.is_none() && e.plane_score.is_some();
-        let full = sector.iter().filter(|e| is_plane(e)).count() > cfg.max_planes_per_sector;
+        let full = sector.iter().filter(|e| e.is_plane()).count() > cfg.max_planes_per_sector;
         for (j, e) in sector.iter_mut().enumerate() {
             if e.plane_score != Some(UNRANKED) {
                 continue;
@@ -636,9 +655,7 @@ pub(crate) fn select(
     let mut planes = Vec::with_capacity(cap(cfg.max_planes_per_sector));
     // candidates of one sector, reused across sectors
     let (mut e, mut p) = (Vec::new(), Vec::new());
-    for s in 0..cfg.sectors {
-        let lo = n * s / cfg.sectors;
-        let hi = n * (s + 1) / cfg.sectors;
+    for (lo, hi) in cfg.sector_ranges(n) {
         select_sector(ev, lo, hi, cfg, (&mut e, &mut p), (&mut edges, &mut planes));
     }
     edges.sort_unstable_by_key(|(i, _)| *i);
@@ -677,7 +694,7 @@ fn select_sector(
         sector
             .iter()
             .enumerate()
-            .filter(|(_, p)| p.label.is_none())
+            .filter(|(_, p)| p.is_plane())
             .filter_map(|(j, p)| p.plane_score.map(|s| (s, lo + j))),
     );
     keep_best(p, cfg.max_planes_per_sector, |a, b| {

@@ -411,11 +411,9 @@ impl Neighbourhood<'_> {
                 e.label = None;
             }
         }
-        let n = pts.len();
         // A line's trace crosses the same plane block many times: its eigenvalues once each.
         let mut blocks = PlaneBlocks::default();
-        for s in 0..cfg.sectors {
-            let (lo, hi) = (n * s / cfg.sectors, n * (s + 1) / cfg.sectors);
+        for (lo, hi) in cfg.sector_ranges(pts.len()) {
             self.sector_planes(pts, ev, lo, hi, cfg.max_planes_per_sector, &mut blocks);
         }
     }
