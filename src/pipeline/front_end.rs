@@ -14,8 +14,10 @@
 //! along the channel, measured within a millisecond of it, or on the sweep's 3D neighbourhood
 //! (solid-state planes), where the lagged deskew differs from the current one by the velocity
 //! difference times at most one sweep (about a centimetre at 0.1 m/s). `state_lag_sweeps = 0`,
-//! the default, waits for the previous sweep's state: no overlap, outputs identical to a serial
-//! run. On this 2-core machine a lag of 1 saved about 5 % of the office's wall time (not its CPU
+//! the default, waits for the previous sweep's state, outputs identical to a serial run; the
+//! estimator hands that state over before it adds a keyframe to the local map, so the front
+//! end prepares sweep `j + 1` while the local map takes keyframe `j` (the rebuild is the
+//! largest part of a keyframe sweep on the hall). On this 2-core machine a lag of 1 saved about 5 % of the office's wall time (not its CPU
 //! time) while its end-to-end error grew 0.65 -> 2.02 cm (corridor and hall improved;
 //! docs/benchmarks.md, sixteenth session), so it stays an option for larger machines.
 //!

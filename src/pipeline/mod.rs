@@ -186,9 +186,11 @@ fn estimate(
         if let Some((a, b)) = span {
             progress(p.sweep.end.secs_since(a) / b.secs_since(a).max(1e-9));
         }
-        let job = pipeline.process(p, reporter)?;
-        // The front end deskews later sweeps from this state (it may have stopped: ignored).
-        let _ = states.send(pipeline.motion.clone());
+        // The front end deskews later sweeps from the state after this one (it may have
+        // stopped: ignored); `process` hands it over as soon as it is final.
+        let job = pipeline.process(p, reporter, |motion| {
+            let _ = states.send(motion.clone());
+        })?;
         if let Some(job) = job
             && keyframes.send(job).is_err()
         {
@@ -261,10 +263,14 @@ impl<'a> Pipeline<'a> {
     /// One sweep (paper Fig. 2, left to right, from the merged frame on; the stages before it
     /// ran in `front_end`); a keyframe comes back for the back end (global map and loop
     /// closure).
+    /// One sweep. `state_final` receives the motion state after the sweep as soon as nothing
+    /// changes it any more: before a keyframe enters the local map, so that the front end
+    /// prepares the next sweep while the local map is rebuilt (the same state either way).
     fn process(
         &mut self,
         prepared: PreparedSweep,
         reporter: &mut Reporter,
+        state_final: impl FnOnce(&MotionModel),
     ) -> Result<Option<KeyframeJob>> {
         // deskewed, features extracted and merged by `front_end`
         let PreparedSweep {
@@ -281,7 +287,11 @@ impl<'a> Pipeline<'a> {
         self.buffer_imu(&prediction);
         self.correct_motion(&sweep, &frame, &prediction, &mut estimate)?;
         self.timings.odometry_s += clock.lap();
-        let (keyframe, window) = self.update_maps(&sweep, &frame, &mut estimate)?;
+        let (keyframe, window) = self.select_keyframe(&sweep, &frame, &mut estimate)?;
+        state_final(&self.motion);
+        if keyframe {
+            self.local_map.insert(&estimate.world_from_body, &frame);
+        }
         self.timings.mapping_s += clock.lap();
         self.record(&sweep, &features, &frame, &estimate, keyframe, reporter);
         self.record_state(window);
@@ -369,9 +379,9 @@ impl<'a> Pipeline<'a> {
         )
     }
 
-    /// Keyframe decision; a keyframe is refined in the sliding window (window mode), then
-    /// feeds the local map (and, through the back end, the global map).
-    fn update_maps(
+    /// Keyframe decision; a keyframe is refined in the sliding window (window mode). The
+    /// caller then adds it to the local map (and, through the back end, the global map).
+    fn select_keyframe(
         &mut self,
         sweep: &Sweep,
         frame: &MergedFrame,
@@ -388,7 +398,6 @@ impl<'a> Pipeline<'a> {
         let mut window = None;
         if keyframe {
             window = self.refine_keyframe(sweep, frame, &mut est.world_from_body)?;
-            self.local_map.insert(&est.world_from_body, frame);
         }
         Ok((keyframe, window))
     }
