@@ -328,15 +328,15 @@ impl VoxelOrder {
             let key = (((off(0) << bits[1]) | off(1)) << bits[2]) | off(2);
             (key << index_bits) | i as u64
         };
-        let mut entries: Vec<u64>;
-        // the entries are distinct, so any sort gives the one order
-        if keys.len() >= PARALLEL_MIN_POINTS {
-            entries = keys.par_iter().enumerate().map(pack).collect();
-            entries.par_sort_unstable();
+        let mut entries: Vec<u64> = if keys.len() >= PARALLEL_MIN_POINTS {
+            keys.par_iter().enumerate().map(pack).collect()
         } else {
-            entries = keys.iter().enumerate().map(pack).collect();
-            entries.sort_unstable();
-        }
+            keys.iter().enumerate().map(pack).collect()
+        };
+        // The entries are distinct, so any sort gives the one order: a radix sort (rdst, on
+        // the rayon pool for large inputs) does a few linear passes over the bytes where a
+        // comparison sort does ~log2(n) (docs/benchmarks.md, seventeenth session).
+        rdst::RadixSort::radix_sort_unstable(&mut entries);
         Some(VoxelOrder {
             entries,
             index_bits,
@@ -366,14 +366,20 @@ impl VoxelOrder {
         self.entries.len()
     }
 
-    /// The input index of each voxel's first point, ascending ([`first_per_voxel`]).
+    /// The input index of each voxel's first point, ascending ([`first_per_voxel`]): marked,
+    /// then read off in input order (no second sort).
     fn first_of_each(&self) -> Vec<usize> {
-        let mut first: Vec<usize> = self
-            .cells()
-            .filter_map(|c| c.first().map(|e| self.index(*e)))
-            .collect();
-        first.sort_unstable();
-        first
+        let mut is_first = vec![false; self.entries.len()];
+        for c in self.cells() {
+            if let Some(f) = c.first().and_then(|e| is_first.get_mut(self.index(*e))) {
+                *f = true;
+            }
+        }
+        is_first
+            .iter()
+            .enumerate()
+            .filter_map(|(i, &f)| f.then_some(i))
+            .collect()
     }
 }
 
