@@ -285,9 +285,19 @@ pub fn voxel_downsample<T: Clone + Sync>(
     } else {
         items.iter().map(|it| voxel_key(&pos(it), leaf_m)).collect()
     };
-    let kept = match VoxelOrder::new(&keys) {
+    voxel_downsample_keyed(items, &keys, pos)
+}
+
+/// [`voxel_downsample`] of `items` whose voxel keys (`voxel_key` of each item's position at
+/// the leaf size, one per item) are already known, e.g. kept from an earlier pass.
+pub fn voxel_downsample_keyed<T: Clone + Sync>(
+    items: &[T],
+    keys: &[[i64; 3]],
+    pos: impl Fn(&T) -> Vector3<f64> + Sync,
+) -> Vec<T> {
+    let kept = match VoxelOrder::new(keys) {
         Some(order) => closest_to_centroid_sorted(items, &order, &pos),
-        None => closest_to_centroid_hashed(items, &keys, &pos),
+        None => closest_to_centroid_hashed(items, keys, &pos),
     };
     kept.into_iter()
         .filter_map(|i| items.get(i).cloned())

@@ -6,6 +6,10 @@
 //! around the newest keyframe, voxel-downsampled (separate leaves for edges and planes) and two
 //! immutable kd-trees are rebuilt. Keyframes beyond `max_keyframes` or farther than
 //! `max_distance_m` from the newest are dropped, so far-away content leaves the map.
+//! Each keyframe's voxel keys (at both leaf sizes) and its reach from its own position are
+//! computed once, on insert: a rebuild reuses the keys, and crops point by point only the
+//! keyframes that reach beyond `max_distance_m` (same clouds as cropping and keying every
+//! point every time; test `rebuild_is_the_crop_then_downsample_of_the_keyframes`).
 //! (A rebuilt kd-tree was chosen over an incremental voxel hash: see `docs/benchmarks.md`,
 //! "Front end", for the measured build and query times.)
 //!
@@ -22,7 +26,9 @@
 
 use crate::geom::Pose;
 use crate::merge::MergedFrame;
-use crate::spatial::{KnnIndex, Neighbour, scatter, voxel_downsample};
+use crate::spatial::{
+    KnnIndex, Neighbour, scatter, voxel_downsample, voxel_downsample_keyed, voxel_key,
+};
 use crate::time::Stamp;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -91,8 +97,53 @@ pub struct PlaneMatch {
 struct MapKeyframe {
     t: Stamp,
     position: Vector3<f64>,
-    edges: Vec<Vector3<f64>>,
-    planes: Vec<Vector3<f64>>,
+    edges: KeyframeCloud,
+    planes: KeyframeCloud,
+}
+
+/// A keyframe's edge or plane points (world frame) with what every rebuild needs of them:
+/// their voxel keys at the cloud's leaf size and their reach from the keyframe's position.
+#[derive(Clone, Debug)]
+struct KeyframeCloud {
+    points: Vec<Vector3<f64>>,
+    /// `voxel_key` of each point at the leaf size (empty when the leaf does not downsample).
+    keys: Vec<[i64; 3]>,
+    /// The largest distance of a point from the keyframe's position (m); infinite when a
+    /// point is not finite, so such a cloud always takes the per-point crop.
+    reach_m: f64,
+}
+
+/// A keyframe whose every point is within `(1 - CROP_SLACK_REL) * max_distance_m` of the
+/// newest keyframe by the triangle inequality skips the per-point crop: far below the slack,
+/// rounding cannot put any of its points outside (the per-point test would keep them all).
+const CROP_SLACK_REL: f64 = 1e-9;
+
+impl KeyframeCloud {
+    fn new(points: Vec<Vector3<f64>>, position: &Vector3<f64>, leaf_m: f64) -> KeyframeCloud {
+        let keys = if downsamples(leaf_m) {
+            points.iter().map(|p| voxel_key(p, leaf_m)).collect()
+        } else {
+            Vec::new()
+        };
+        let reach_m = points.iter().fold(0.0_f64, |reach, p| {
+            let d = (p - position).norm();
+            if d.is_finite() {
+                reach.max(d)
+            } else {
+                f64::INFINITY
+            }
+        });
+        KeyframeCloud {
+            points,
+            keys,
+            reach_m,
+        }
+    }
+}
+
+/// `voxel_downsample` thins at this leaf size (else it keeps every point).
+fn downsamples(leaf_m: f64) -> bool {
+    leaf_m > 0.0
 }
 
 /// The local map (see module docs).
@@ -126,8 +177,16 @@ impl LocalMap {
         self.keyframes.push_back(MapKeyframe {
             t: frame.t_ref,
             position,
-            edges: frame.edges.iter().map(to_world).collect(),
-            planes: frame.planes.iter().map(to_world).collect(),
+            edges: KeyframeCloud::new(
+                frame.edges.iter().map(to_world).collect(),
+                &position,
+                self.params.edge_leaf_m,
+            ),
+            planes: KeyframeCloud::new(
+                frame.planes.iter().map(to_world).collect(),
+                &position,
+                self.params.plane_leaf_m,
+            ),
         });
         let max_d = self.params.max_distance_m;
         self.keyframes
@@ -139,17 +198,37 @@ impl LocalMap {
     }
 
     fn rebuild(&mut self, center: &Vector3<f64>) {
-        let max_d2 = self.params.max_distance_m.powi(2);
-        let gather = |pick: fn(&MapKeyframe) -> &Vec<Vector3<f64>>| -> Vec<Vector3<f64>> {
-            self.keyframes
-                .iter()
-                .flat_map(|k| pick(k).iter())
-                .filter(|p| (*p - center).norm_squared() <= max_d2)
-                .copied()
-                .collect()
+        let max_d = self.params.max_distance_m;
+        let max_d2 = max_d.powi(2);
+        // The points within `max_distance_m` of `center`, in keyframe order, with their keys.
+        let gather = |pick: fn(&MapKeyframe) -> &KeyframeCloud| {
+            let (mut pts, mut keys) = (Vec::new(), Vec::new());
+            for k in &self.keyframes {
+                let c = pick(k);
+                let keyed = c.keys.len() == c.points.len();
+                if (k.position - center).norm() + c.reach_m <= max_d * (1.0 - CROP_SLACK_REL) {
+                    pts.extend_from_slice(&c.points);
+                    if keyed {
+                        keys.extend_from_slice(&c.keys);
+                    }
+                    continue;
+                }
+                for (i, p) in c.points.iter().enumerate() {
+                    if (p - center).norm_squared() <= max_d2 {
+                        pts.push(*p);
+                        keys.extend(c.keys.get(i).filter(|_| keyed));
+                    }
+                }
+            }
+            (pts, keys)
         };
-        let build = |pick: fn(&MapKeyframe) -> &Vec<Vector3<f64>>, leaf_m: f64| {
-            let kept = voxel_downsample(&gather(pick), leaf_m, |p| *p);
+        let build = |pick: fn(&MapKeyframe) -> &KeyframeCloud, leaf_m: f64| {
+            let (gathered, keys) = gather(pick);
+            let kept = if downsamples(leaf_m) && keys.len() == gathered.len() {
+                voxel_downsample_keyed(&gathered, &keys, |p| *p)
+            } else {
+                voxel_downsample(&gathered, leaf_m, |p| *p)
+            };
             let pts: Vec<[f64; 3]> = kept.iter().map(|p| [p.x, p.y, p.z]).collect();
             let index = KnnIndex::new(&pts);
             (pts, index)
@@ -418,5 +497,82 @@ mod tests {
                 .all(|p| p[0] >= 90.0 - 1e-9 && p[0] <= 159.0 + 1e-9)
         );
         assert!(pts.iter().all(|p| (p[2] + 1.0).abs() < 1e-12));
+    }
+
+    /// A keyframe's pose and world-frame edges and planes.
+    type Inserted = (Pose, Vec<Vector3<f64>>, Vec<Vector3<f64>>);
+
+    /// The rebuilt clouds are exactly the crop-then-downsample of the kept keyframes' points
+    /// (the per-keyframe keys and the whole-keyframe crop shortcut change nothing), with
+    /// keyframes wholly inside the radius, straddling it (points on both sides, some within
+    /// rounding of it) and holding non-finite points.
+    #[test]
+    fn rebuild_is_the_crop_then_downsample_of_the_keyframes() {
+        let params = LocalMapParams {
+            max_distance_m: 12.0,
+            max_keyframes: 5,
+            ..Default::default()
+        };
+        let mut map = LocalMap::new(&params);
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut u = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut inserted: Vec<Inserted> = Vec::new();
+        for k in 0..8 {
+            let pose = Pose::from_parts(
+                Translation3::new(1.5 * k as f64, 0.3 * k as f64, 0.0),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, 0.2 * k as f64),
+            );
+            // body-frame boxes of 3, 6 and 16 m: wholly inside the crop, straddling it by a
+            // little (a wrong shortcut would keep points beyond it) and by a lot
+            let reach = [3.0, 6.0, 16.0][k % 3];
+            let mut cloud = |n: usize| -> Vec<Vector3<f64>> {
+                (0..n)
+                    .map(|_| {
+                        Vector3::new(reach * (2.0 * u() - 1.0), reach * (2.0 * u() - 1.0), u())
+                    })
+                    .collect()
+            };
+            let (mut edges, mut planes) = (cloud(400), cloud(1500));
+            if k == 5 {
+                edges.push(Vector3::new(f64::NAN, 0.0, 0.0));
+                planes.push(Vector3::new(0.0, f64::INFINITY, 0.0));
+            }
+            map.insert(&pose, &frame(edges.clone(), planes.clone()));
+            let to_world = |v: &Vec<Vector3<f64>>| -> Vec<Vector3<f64>> {
+                v.iter()
+                    .map(|p| pose.transform_point(&(*p).into()).coords)
+                    .collect()
+            };
+            inserted.push((pose, to_world(&edges), to_world(&planes)));
+        }
+        // the reference: the same keyframe selection, then a plain crop and downsample
+        let newest = inserted[inserted.len() - 1].0.translation.vector;
+        let kept: Vec<_> = inserted
+            .iter()
+            .filter(|(p, _, _)| (p.translation.vector - newest).norm() <= params.max_distance_m)
+            .collect();
+        let kept = &kept[kept.len().saturating_sub(params.max_keyframes)..];
+        assert_eq!(map.num_keyframes(), kept.len());
+        let reference = |pick: fn(&Inserted) -> &Vec<Vector3<f64>>, leaf_m: f64| {
+            let cropped: Vec<Vector3<f64>> = kept
+                .iter()
+                .flat_map(|k| pick(k).iter())
+                .filter(|p| (*p - newest).norm_squared() <= params.max_distance_m.powi(2))
+                .copied()
+                .collect();
+            let down = voxel_downsample(&cropped, leaf_m, |p| *p);
+            down.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>()
+        };
+        let (edges, planes) = map.points();
+        let want_edges = reference(|k| &k.1, params.edge_leaf_m);
+        let want_planes = reference(|k| &k.2, params.plane_leaf_m);
+        assert!(want_planes.len() > 100 && want_edges.len() > 100);
+        assert_eq!(edges, want_edges.as_slice());
+        assert_eq!(planes, want_planes.as_slice());
     }
 }
