@@ -343,10 +343,16 @@ impl VoxelOrder {
         } else {
             keys.iter().enumerate().map(pack).collect()
         };
-        // The entries are distinct, so any sort gives the one order: a radix sort (rdst, on
-        // the rayon pool for large inputs) does a few linear passes over the bytes where a
-        // comparison sort does ~log2(n) (docs/benchmarks.md, seventeenth session).
-        rdst::RadixSort::radix_sort_unstable(&mut entries);
+        // The entries are distinct, so any sort gives the one order: a radix sort does a few
+        // linear passes over the bytes where a comparison sort does ~log2(n). Sweep-sized
+        // inputs take radsort (sequential, the fewest instructions), large ones (the local
+        // map, the written map) rdst, which sorts on the rayon pool (docs/benchmarks.md,
+        // seventeenth session).
+        if entries.len() >= PARALLEL_MIN_POINTS {
+            rdst::RadixSort::radix_sort_unstable(&mut entries);
+        } else {
+            radsort::sort(&mut entries);
+        }
         Some(VoxelOrder {
             entries,
             index_bits,
