@@ -299,9 +299,9 @@ pub fn voxel_downsample_keyed<T: Clone + Sync>(
         Some(order) => closest_to_centroid_sorted(items, &order, &pos),
         None => closest_to_centroid_hashed(items, keys, &pos),
     };
-    kept.into_iter()
-        .filter_map(|i| items.get(i).cloned())
-        .collect()
+    let mut out = Vec::with_capacity(kept.len());
+    out.extend(kept.into_iter().filter_map(|i| items.get(i).cloned()));
+    out
 }
 
 /// Points ordered by voxel: one `u64` per point, `(voxel key - min key) << index_bits | index`,
@@ -386,16 +386,21 @@ impl VoxelOrder {
     /// then read off in input order (no second sort).
     fn first_of_each(&self) -> Vec<usize> {
         let mut is_first = vec![false; self.entries.len()];
+        let mut cells = 0;
         for c in self.cells() {
             if let Some(f) = c.first().and_then(|e| is_first.get_mut(self.index(*e))) {
                 *f = true;
+                cells += 1;
             }
         }
-        is_first
-            .iter()
-            .enumerate()
-            .filter_map(|(i, &f)| f.then_some(i))
-            .collect()
+        let mut first = Vec::with_capacity(cells);
+        first.extend(
+            is_first
+                .iter()
+                .enumerate()
+                .filter_map(|(i, &f)| f.then_some(i)),
+        );
+        first
     }
 }
 

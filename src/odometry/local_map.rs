@@ -202,7 +202,9 @@ impl LocalMap {
         let max_d2 = max_d.powi(2);
         // The points within `max_distance_m` of `center`, in keyframe order, with their keys.
         let gather = |pick: fn(&MapKeyframe) -> &KeyframeCloud| {
-            let (mut pts, mut keys) = (Vec::new(), Vec::new());
+            // sized for every point: no regrowth (and copy) on the way
+            let total: usize = self.keyframes.iter().map(|k| pick(k).points.len()).sum();
+            let (mut pts, mut keys) = (Vec::with_capacity(total), Vec::with_capacity(total));
             for k in &self.keyframes {
                 let c = pick(k);
                 let keyed = c.keys.len() == c.points.len();

@@ -210,16 +210,19 @@ impl GlobalMap {
             .par_iter()
             .zip(poses.par_iter())
             .map(|(buf, world_from_body)| {
-                buf.chunks_exact(KEYPOINT_LEN)
-                    .map(|rec| KeyPoint::decode(&mut codec::Reader::new(rec)))
-                    .filter(|p| sensor.is_none_or(|s| s == p.sensor))
-                    .map(|p| {
-                        let b = Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
-                        let w = world_from_body * b;
-                        let w = [w.x, w.y, w.z];
-                        (voxel_key(&w.into(), voxel_m), w, p)
-                    })
-                    .collect()
+                let mut placed = Vec::with_capacity(buf.len() / KEYPOINT_LEN);
+                placed.extend(
+                    buf.chunks_exact(KEYPOINT_LEN)
+                        .map(|rec| KeyPoint::decode(&mut codec::Reader::new(rec)))
+                        .filter(|p| sensor.is_none_or(|s| s == p.sensor))
+                        .map(|p| {
+                            let b = Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
+                            let w = world_from_body * b;
+                            let w = [w.x, w.y, w.z];
+                            (voxel_key(&w.into(), voxel_m), w, p)
+                        }),
+                );
+                placed
             })
             .collect())
     }
