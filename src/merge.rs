@@ -140,11 +140,10 @@ fn add_sensor(frame: &mut MergedFrame, set: &FeatureSet, lidar: &LidarCalib, par
 }
 
 fn near_cut(points: &[FeaturePoint], near_m: f64) -> Vec<FeaturePoint> {
-    points
-        .iter()
-        .filter(|p| p.xyz.norm() >= near_m)
-        .copied()
-        .collect()
+    // sized for all: most points are beyond the cut, and a filtered collect grows by doubling
+    let mut kept = Vec::with_capacity(points.len());
+    kept.extend(points.iter().filter(|p| p.xyz.norm() >= near_m).copied());
+    kept
 }
 
 /// Pushes one `bad_frame` warning per rejected LiDAR frame.

@@ -484,13 +484,16 @@ fn assemble(
             ..Default::default()
         },
     };
-    for ((ring, pts), ev) in channels.iter().zip(evals) {
+    // every channel's selection first, so the sweep's feature vectors are sized once
+    let selected: Vec<_> = evals.iter().map(|ev| channel::select(ev, cfg)).collect();
+    set.edges
+        .reserve(selected.iter().map(|(e, _)| e.len()).sum());
+    set.planes
+        .reserve(selected.iter().map(|(_, p)| p.len()).sum());
+    for (((ring, pts), ev), (edges, planes)) in channels.iter().zip(evals).zip(selected) {
         set.stats.valid_points += pts.len();
         set.stats.grazing_points += ev.iter().filter(|e| e.grazing).count();
         set.stats.occluded_points += ev.iter().filter(|e| e.occluded).count();
-        let (edges, planes) = channel::select(ev, cfg);
-        set.edges.reserve(edges.len());
-        set.planes.reserve(planes.len());
         let make = |i: usize, label| feature_point(sensor, *ring, points, pts, ev, i, label);
         set.edges
             .extend(edges.into_iter().filter_map(|(i, l)| make(i, l)));
