@@ -154,6 +154,15 @@ pub struct LocalMap {
     planes: Vec<[f64; 3]>,
     edge_index: KnnIndex,
     plane_index: KnnIndex,
+    /// The gathered edge and plane points of the last rebuild, kept for their capacity.
+    scratch: [Gathered; 2],
+}
+
+/// Points (and their voxel keys) gathered for one cloud of a rebuild.
+#[derive(Default)]
+struct Gathered {
+    points: Vec<Vector3<f64>>,
+    keys: Vec<[i64; 3]>,
 }
 
 impl LocalMap {
@@ -165,6 +174,7 @@ impl LocalMap {
             planes: Vec::new(),
             edge_index: KnnIndex::new(&[]),
             plane_index: KnnIndex::new(&[]),
+            scratch: Default::default(),
         }
     }
 
@@ -200,12 +210,14 @@ impl LocalMap {
     fn rebuild(&mut self, center: &Vector3<f64>) {
         let max_d = self.params.max_distance_m;
         let max_d2 = max_d.powi(2);
-        // The points within `max_distance_m` of `center`, in keyframe order, with their keys.
-        let gather = |pick: fn(&MapKeyframe) -> &KeyframeCloud| {
-            // sized for every point: no regrowth (and copy) on the way
-            let total: usize = self.keyframes.iter().map(|k| pick(k).points.len()).sum();
-            let (mut pts, mut keys) = (Vec::with_capacity(total), Vec::with_capacity(total));
-            for k in &self.keyframes {
+        let keyframes = &self.keyframes;
+        // The points within `max_distance_m` of `center`, in keyframe order, with their keys,
+        // into `buf` (kept from the last rebuild: no allocation, regrowth or page faults).
+        let gather = |pick: fn(&MapKeyframe) -> &KeyframeCloud, buf: &mut Gathered| {
+            let Gathered { points: pts, keys } = buf;
+            pts.clear();
+            keys.clear();
+            for k in keyframes {
                 let c = pick(k);
                 let keyed = c.keys.len() == c.points.len();
                 if (k.position - center).norm() + c.reach_m <= max_d * (1.0 - CROP_SLACK_REL) {
@@ -222,23 +234,32 @@ impl LocalMap {
                     }
                 }
             }
-            (pts, keys)
         };
-        let build = |pick: fn(&MapKeyframe) -> &KeyframeCloud, leaf_m: f64| {
-            let (gathered, keys) = gather(pick);
-            let kept = if downsamples(leaf_m) && keys.len() == gathered.len() {
-                voxel_downsample_keyed(&gathered, &keys, |p| *p)
+        let build = |pick: fn(&MapKeyframe) -> &KeyframeCloud,
+                     leaf_m: f64,
+                     buf: &mut Gathered,
+                     mut pts: Vec<[f64; 3]>| {
+            gather(pick, buf);
+            let kept = if downsamples(leaf_m) && buf.keys.len() == buf.points.len() {
+                voxel_downsample_keyed(&buf.points, &buf.keys, |p| *p)
             } else {
-                voxel_downsample(&gathered, leaf_m, |p| *p)
+                voxel_downsample(&buf.points, leaf_m, |p| *p)
             };
-            let pts: Vec<[f64; 3]> = kept.iter().map(|p| [p.x, p.y, p.z]).collect();
+            pts.clear();
+            pts.extend(kept.iter().map(|p| [p.x, p.y, p.z]));
             let index = KnnIndex::new(&pts);
             (pts, index)
         };
+        let (old_edges, old_planes) = (
+            std::mem::take(&mut self.edges),
+            std::mem::take(&mut self.planes),
+        );
+        let [edge_buf, plane_buf] = &mut self.scratch;
+        let (edge_leaf_m, plane_leaf_m) = (self.params.edge_leaf_m, self.params.plane_leaf_m);
         // The two clouds are independent: built side by side (each result is the same as alone).
         let ((edges, edge_index), (planes, plane_index)) = rayon::join(
-            || build(|k| &k.edges, self.params.edge_leaf_m),
-            || build(|k| &k.planes, self.params.plane_leaf_m),
+            || build(|k| &k.edges, edge_leaf_m, edge_buf, old_edges),
+            || build(|k| &k.planes, plane_leaf_m, plane_buf, old_planes),
         );
         self.edges = edges;
         self.planes = planes;
