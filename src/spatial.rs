@@ -14,6 +14,10 @@ use std::num::NonZeroUsize;
 /// Voxel downsampling of at least this many points runs on all threads (the same result).
 const PARALLEL_MIN_POINTS: usize = 50_000;
 
+/// [`VoxelOrder`] sorts fewer entries with radsort, more with rdst: where the two cross
+/// (radsort is ahead at 28 000 entries and behind at 51 000, `benches/voxel.rs`).
+const RADSORT_MAX_LEN: usize = 32_768;
+
 /// One neighbour: its index in the slice the index was built from and the squared distance.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Neighbour {
@@ -344,11 +348,11 @@ impl VoxelOrder {
             keys.iter().enumerate().map(pack).collect()
         };
         // The entries are distinct, so any sort gives the one order: a radix sort does a few
-        // linear passes over the bytes where a comparison sort does ~log2(n). Sweep-sized
-        // inputs take radsort (sequential, the fewest instructions), large ones (the local
-        // map, the written map) rdst, which sorts on the rayon pool (docs/benchmarks.md,
-        // seventeenth session).
-        if entries.len() >= PARALLEL_MIN_POINTS {
+        // linear passes over the bytes where a comparison sort does ~log2(n). Small inputs
+        // take radsort (sequential, the fastest there), larger ones (keyframe clouds, the
+        // local map, the written map) rdst, whose passes stay in cache and use the rayon pool
+        // (`cargo bench --bench voxel`, docs/benchmarks.md, seventeenth session).
+        if entries.len() >= RADSORT_MAX_LEN {
             rdst::RadixSort::radix_sort_unstable(&mut entries);
         } else {
             radsort::sort(&mut entries);
