@@ -278,7 +278,7 @@ pub fn voxel_downsample<T: Clone + Sync>(
     leaf_m: f64,
     pos: impl Fn(&T) -> Vector3<f64> + Sync,
 ) -> Vec<T> {
-    if leaf_m.is_nan() || leaf_m <= 0.0 {
+    if !downsamples(leaf_m) {
         return items.to_vec();
     }
     let keys: Vec<[i64; 3]> = if items.len() >= PARALLEL_MIN_POINTS {
@@ -290,6 +290,11 @@ pub fn voxel_downsample<T: Clone + Sync>(
         items.iter().map(|it| voxel_key(&pos(it), leaf_m)).collect()
     };
     voxel_downsample_keyed(items, &keys, pos)
+}
+
+/// [`voxel_downsample`] thins at this leaf size; a non-positive (or NaN) one keeps every point.
+pub fn downsamples(leaf_m: f64) -> bool {
+    leaf_m > 0.0
 }
 
 /// [`voxel_downsample`] of `items` whose voxel keys (`voxel_key` of each item's position at

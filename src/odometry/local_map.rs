@@ -27,7 +27,7 @@
 use crate::geom::Pose;
 use crate::merge::MergedFrame;
 use crate::spatial::{
-    KnnIndex, Neighbour, scatter, voxel_downsample, voxel_downsample_keyed, voxel_key,
+    KnnIndex, Neighbour, downsamples, scatter, voxel_downsample, voxel_downsample_keyed, voxel_key,
 };
 use crate::time::Stamp;
 use nalgebra::Vector3;
@@ -141,11 +141,6 @@ impl KeyframeCloud {
     }
 }
 
-/// `voxel_downsample` thins at this leaf size (else it keeps every point).
-fn downsamples(leaf_m: f64) -> bool {
-    leaf_m > 0.0
-}
-
 /// The local map (see module docs).
 pub struct LocalMap {
     params: LocalMapParams,
@@ -218,19 +213,17 @@ impl LocalMap {
             pts.clear();
             keys.clear();
             for k in keyframes {
+                // (`c.keys` is empty when the leaf does not thin: then so are `keys`)
                 let c = pick(k);
-                let keyed = c.keys.len() == c.points.len();
                 if (k.position - center).norm() + c.reach_m <= max_d * (1.0 - CROP_SLACK_REL) {
                     pts.extend_from_slice(&c.points);
-                    if keyed {
-                        keys.extend_from_slice(&c.keys);
-                    }
+                    keys.extend_from_slice(&c.keys);
                     continue;
                 }
                 for (i, p) in c.points.iter().enumerate() {
                     if (p - center).norm_squared() <= max_d2 {
                         pts.push(*p);
-                        keys.extend(c.keys.get(i).filter(|_| keyed));
+                        keys.extend(c.keys.get(i));
                     }
                 }
             }

@@ -17,9 +17,10 @@
 //! the default, waits for the previous sweep's state, outputs identical to a serial run; the
 //! estimator hands that state over before it adds a keyframe to the local map, so the front
 //! end prepares sweep `j + 1` while the local map takes keyframe `j` (the rebuild is the
-//! largest part of a keyframe sweep on the hall). On this 2-core machine a lag of 1 saved about 5 % of the office's wall time (not its CPU
-//! time) while its end-to-end error grew 0.65 -> 2.02 cm (corridor and hall improved;
-//! docs/benchmarks.md, sixteenth session), so it stays an option for larger machines.
+//! largest part of a keyframe sweep on the hall). On this 2-core machine a lag of 1 saved about
+//! 5 % of the office's wall time (not its CPU time) while its end-to-end error grew 0.65 ->
+//! 2.02 cm (corridor and hall improved; docs/benchmarks.md, sixteenth session), so it stays an
+//! option for larger machines.
 //!
 //! Determinism: the state a sweep is deskewed from is fixed by the sweep's index, never by
 //! which thread is ahead, so the outputs do not depend on the interleaving.

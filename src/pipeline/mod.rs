@@ -262,8 +262,7 @@ impl<'a> Pipeline<'a> {
 
     /// One sweep (paper Fig. 2, left to right, from the merged frame on; the stages before it
     /// ran in `front_end`); a keyframe comes back for the back end (global map and loop
-    /// closure).
-    /// One sweep. `state_final` receives the motion state after the sweep as soon as nothing
+    /// closure). `state_final` receives the motion state after the sweep as soon as nothing
     /// changes it any more: before a keyframe enters the local map, so that the front end
     /// prepares the next sweep while the local map is rebuilt (the same state either way).
     fn process(
