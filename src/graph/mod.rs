@@ -220,9 +220,14 @@ impl LoopClosure {
         &self.graph
     }
 
-    /// The deskewed points of a sweep in the body frame, range-gated and voxel-downsampled.
-    pub fn keyframe_cloud(&self, sweep: &Sweep, rig: &Rig) -> Vec<Vector3<f64>> {
-        let p = &self.params;
+    pub fn params(&self) -> &LoopParams {
+        &self.params
+    }
+
+    /// The deskewed points of a sweep in the body frame, range-gated and voxel-downsampled
+    /// (`[loops]` `min_range_m`, `max_range_m`, `voxel_m`): the cloud a keyframe is offered
+    /// with.
+    pub fn keyframe_cloud(p: &LoopParams, sweep: &Sweep, rig: &Rig) -> Vec<Vector3<f64>> {
         let mut pts = Vec::with_capacity(sweep.num_points());
         for sp in &sweep.lidars {
             let Some(lidar) = rig.lidar(sp.sensor) else {

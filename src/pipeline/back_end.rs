@@ -1,22 +1,37 @@
-//! The back end of a run, on its own thread: every keyframe's full deskewed sweep goes into the
-//! global map and is offered to loop closure. Neither feeds back into the odometry (the loop
-//! correction is applied to the trajectory and the map at the end), so running them beside the
-//! estimator changes no output: they see the same keyframes in the same order.
+//! The back end of a run, on two threads of its own: every keyframe's full deskewed sweep goes
+//! into the global map (this thread) and, thinned to a loop-closure cloud, on to loop closure
+//! (the `loops` thread). Neither feeds back into the odometry (the loop correction is applied to
+//! the trajectory and the map at the end), so running them beside the estimator changes no
+//! output: they see the same keyframes in the same order. Loop closure gets a thread of its own
+//! because verifying a candidate takes tens of milliseconds: the estimator's queue of full
+//! sweeps would fill meanwhile and stop the estimator, while the thinned clouds waiting for
+//! loop closure are small.
 
 use super::front_end::deskew_sweep;
 use super::mapping::GlobalMap;
 use super::report::{StageTimings, Stopwatch};
 use crate::calib::Rig;
 use crate::deskew::MotionTable;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::geom::Pose;
-use crate::graph::LoopClosure;
+use crate::graph::{LoopClosure, LoopParams};
 use crate::report::Reporter;
 use crate::sync::Sweep;
-use std::sync::mpsc::Receiver;
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
 /// Keyframes waiting for the back end (each holds its full sweep, a few MB).
 pub(crate) const KEYFRAME_QUEUE: usize = 4;
+
+/// Keyframe clouds waiting for loop closure (each a few thousand points, ~100 kB): room for
+/// the keyframes of several candidate verifications in a row.
+const LOOP_QUEUE: usize = 256;
+
+/// A keyframe for loop closure: its time, odometry pose and thinned body-frame cloud.
+struct LoopJob {
+    stamp: crate::time::Stamp,
+    world_from_body: Pose,
+    cloud: Vec<nalgebra::Vector3<f64>>,
+}
 
 /// A keyframe for the back end: its deskewed sweep and its odometry pose.
 pub(crate) struct KeyframeJob {
@@ -48,6 +63,39 @@ impl BackEnd {
     /// Processes keyframes until the sender hangs up. A map error (spilling keyframe clouds to
     /// disk) ends the run; a failed loop-closure solve is reported, not fatal.
     pub(crate) fn run(mut self, rig: &Rig, jobs: Receiver<KeyframeJob>) -> Result<BackEnd> {
+        let Some(lc) = self.loops.take() else {
+            self.add_to_map(rig, jobs, None)?;
+            return Ok(self);
+        };
+        let params = lc.params().clone();
+        let (loop_tx, loop_jobs) = sync_channel(LOOP_QUEUE);
+        let (mapped, closed) = std::thread::scope(|scope| {
+            let loops = std::thread::Builder::new()
+                .name("mmslam-loops".into())
+                .spawn_scoped(scope, move || close_loops(lc, loop_jobs));
+            let mapped = match &loops {
+                Ok(_) => self.add_to_map(rig, jobs, Some((&params, loop_tx))),
+                Err(_) => Err(Error::Internal("could not start the loops thread".into())),
+            };
+            let closed = loops.ok().and_then(|h| h.join().ok());
+            (mapped, closed)
+        });
+        mapped?;
+        let (lc, reporter, loops_s) =
+            closed.ok_or_else(|| Error::Internal("the loops thread failed".into()))?;
+        self.loops = Some(lc);
+        self.reporter.extend(reporter);
+        self.timings.loops_s += loops_s;
+        Ok(self)
+    }
+
+    /// Adds each keyframe to the global map and sends its loop-closure cloud on.
+    fn add_to_map(
+        &mut self,
+        rig: &Rig,
+        jobs: Receiver<KeyframeJob>,
+        loops: Option<(&LoopParams, SyncSender<LoopJob>)>,
+    ) -> Result<()> {
         for mut job in jobs {
             let mut clock = Stopwatch::start();
             if let Some(c) = &job.correction {
@@ -56,26 +104,31 @@ impl BackEnd {
             self.map
                 .add_keyframe(&job.sweep, rig, &job.world_from_body)?;
             self.timings.mapping_s += clock.lap();
-            self.close_loops(&job, rig);
-            self.timings.loops_s += clock.lap();
+            if let Some((params, tx)) = &loops {
+                let next = LoopJob {
+                    stamp: job.sweep.end,
+                    world_from_body: job.world_from_body,
+                    cloud: LoopClosure::keyframe_cloud(params, &job.sweep, rig),
+                };
+                self.timings.loops_s += clock.lap();
+                if tx.send(next).is_err() {
+                    // the loops thread stopped (it cannot fail before the sender hangs up)
+                    break;
+                }
+            }
         }
-        let mut clock = Stopwatch::start();
-        if let Some(lc) = self.loops.as_mut()
-            && let Err(e) = lc.finish()
-        {
-            self.reporter
-                .warn("loop_closure", None, None, format!("final loop query: {e}"));
-        }
-        self.timings.loops_s += clock.lap();
-        Ok(self)
+        Ok(())
     }
+}
 
-    fn close_loops(&mut self, job: &KeyframeJob, rig: &Rig) {
-        let Some(lc) = self.loops.as_mut() else {
-            return;
-        };
-        let cloud = lc.keyframe_cloud(&job.sweep, rig);
-        match lc.add_keyframe(job.sweep.end, &job.world_from_body, cloud) {
+/// Offers each keyframe to loop closure until the sender hangs up, then makes the final
+/// queries ([`LoopClosure::finish`]). Returns loop closure, its warnings and its time.
+fn close_loops(mut lc: LoopClosure, jobs: Receiver<LoopJob>) -> (LoopClosure, Reporter, f64) {
+    let mut reporter = Reporter::new();
+    let mut loops_s = 0.0;
+    for job in jobs {
+        let mut clock = Stopwatch::start();
+        match lc.add_keyframe(job.stamp, &job.world_from_body, job.cloud) {
             Ok(Some(rec)) if !rec.accepted => tracing::debug!(
                 "loop {} -> {} rejected: {}",
                 rec.query,
@@ -83,9 +136,14 @@ impl BackEnd {
                 rec.reason.as_deref().unwrap_or("")
             ),
             Ok(_) => {}
-            Err(e) => self
-                .reporter
-                .warn("loop_closure", None, Some(job.sweep.end), e.to_string()),
+            Err(e) => reporter.warn("loop_closure", None, Some(job.stamp), e.to_string()),
         }
+        loops_s += clock.lap();
     }
+    let mut clock = Stopwatch::start();
+    if let Err(e) = lc.finish() {
+        reporter.warn("loop_closure", None, None, format!("final loop query: {e}"));
+    }
+    loops_s += clock.lap();
+    (lc, reporter, loops_s)
 }
