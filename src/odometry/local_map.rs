@@ -11,7 +11,9 @@
 //! keyframes that reach beyond `max_distance_m` (same clouds as cropping and keying every
 //! point every time; test `rebuild_is_the_crop_then_downsample_of_the_keyframes`).
 //! (A rebuilt kd-tree was chosen over an incremental voxel hash: see `docs/benchmarks.md`,
-//! "Front end", for the measured build and query times.)
+//! "Front end", for the measured build and query times.) A rebuild can run on another thread
+//! while the map keeps answering queries ([`LocalMap::with_keyframe`]; the keyframes are shared
+//! between the two maps): the run does so by default (`background_rebuild`).
 //!
 //! Correspondences (query point already in the world frame):
 //! - edge: `edge_knn` nearest edge points, the farthest within `max_dist_m`; PCA of them must be
@@ -33,6 +35,7 @@ use crate::time::Stamp;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 /// `[local_map]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -55,6 +58,11 @@ pub struct LocalMapParams {
     pub plane_max_deviation_m: f64,
     /// Plane neighbours must not be collinear: `l2 > plane_min_spread_ratio * l1`.
     pub plane_min_spread_ratio: f64,
+    /// The run's scan-to-map map takes a new keyframe in the background: the sweep right after
+    /// a keyframe is registered against the map without it, and the map with it serves from
+    /// the second sweep on. `false`: every sweep sees the newest keyframe, and the estimator
+    /// waits for each rebuild (docs/benchmarks.md, "Eighteenth session").
+    pub background_rebuild: bool,
 }
 
 impl Default for LocalMapParams {
@@ -70,6 +78,7 @@ impl Default for LocalMapParams {
             edge_max_deviation_m: 0.1,
             plane_max_deviation_m: 0.1,
             plane_min_spread_ratio: 0.01,
+            background_rebuild: true,
         }
     }
 }
@@ -144,7 +153,8 @@ impl KeyframeCloud {
 /// The local map (see module docs).
 pub struct LocalMap {
     params: LocalMapParams,
-    keyframes: VecDeque<MapKeyframe>,
+    /// Shared with the successor being built ([`LocalMap::with_keyframe`]).
+    keyframes: VecDeque<Arc<MapKeyframe>>,
     edges: Vec<[f64; 3]>,
     planes: Vec<[f64; 3]>,
     edge_index: KnnIndex,
@@ -175,11 +185,43 @@ impl LocalMap {
 
     /// Adds a keyframe observed at `world_from_body`, drops old/far keyframes, rebuilds.
     pub fn insert(&mut self, world_from_body: &Pose, frame: &MergedFrame) {
+        let keyframe = self.keyframe(world_from_body, frame);
+        self.add(keyframe);
+    }
+
+    /// The map after [`LocalMap::insert`], built by the returned closure (on any thread) while
+    /// this one keeps answering queries. The keyframes are shared, not copied; the buffers of
+    /// `spare` (a map no longer used) are reused.
+    pub fn with_keyframe(
+        &self,
+        spare: Option<LocalMap>,
+        world_from_body: &Pose,
+        frame: &MergedFrame,
+    ) -> impl FnOnce() -> LocalMap + Send + 'static {
+        let keyframe = self.keyframe(world_from_body, frame);
+        let spare = spare.unwrap_or_else(|| LocalMap::new(&self.params));
+        let mut next = LocalMap {
+            params: self.params.clone(),
+            keyframes: self.keyframes.clone(),
+            edges: spare.edges,
+            planes: spare.planes,
+            edge_index: KnnIndex::new(&[]),
+            plane_index: KnnIndex::new(&[]),
+            scratch: spare.scratch,
+        };
+        move || {
+            next.add(keyframe);
+            next
+        }
+    }
+
+    /// A keyframe's features in the world frame, keyed at the leaf sizes.
+    fn keyframe(&self, world_from_body: &Pose, frame: &MergedFrame) -> MapKeyframe {
         let to_world = |p: &crate::features::FeaturePoint| {
             world_from_body.transform_point(&p.xyz.into()).coords
         };
         let position = world_from_body.translation.vector;
-        self.keyframes.push_back(MapKeyframe {
+        MapKeyframe {
             t: frame.t_ref,
             position,
             edges: KeyframeCloud::new(
@@ -192,7 +234,12 @@ impl LocalMap {
                 &position,
                 self.params.plane_leaf_m,
             ),
-        });
+        }
+    }
+
+    fn add(&mut self, keyframe: MapKeyframe) {
+        let position = keyframe.position;
+        self.keyframes.push_back(Arc::new(keyframe));
         let max_d = self.params.max_distance_m;
         self.keyframes
             .retain(|k| (k.position - position).norm() <= max_d);
@@ -590,5 +637,43 @@ mod tests {
         assert!(want_planes.len() > 100 && want_edges.len() > 100);
         assert_eq!(edges, want_edges.as_slice());
         assert_eq!(planes, want_planes.as_slice());
+    }
+
+    /// A map built by `with_keyframe` (the keyframes shared, a spare map's buffers reused) is
+    /// the map `insert` gives, and the map it came from is left as it was.
+    #[test]
+    fn background_builds_equal_inserts() {
+        let params = LocalMapParams {
+            max_distance_m: 12.0,
+            max_keyframes: 4,
+            ..Default::default()
+        };
+        let (mut synced, mut current) = (LocalMap::new(&params), LocalMap::new(&params));
+        let mut spare = None;
+        let mut u = crate::spatial::uniform(0x9e37_79b9_7f4a_7c15);
+        for k in 0..7 {
+            let pose = Pose::from_parts(
+                Translation3::new(2.0 * k as f64, 0.5 * k as f64, 0.0),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3 * k as f64),
+            );
+            let mut cloud = |n: usize| -> Vec<Vector3<f64>> {
+                (0..n)
+                    .map(|_| Vector3::new(16.0 * u(), 16.0 * u(), u()))
+                    .collect()
+            };
+            let f = frame(cloud(300), cloud(1200));
+            synced.insert(&pose, &f);
+            let before = (current.points().0.to_vec(), current.points().1.to_vec());
+            let build = current.with_keyframe(spare.take(), &pose, &f);
+            let next = std::thread::spawn(build).join().unwrap();
+            assert_eq!(
+                (current.points().0, current.points().1),
+                (&before.0[..], &before.1[..])
+            );
+            spare = Some(std::mem::replace(&mut current, next));
+            assert_eq!(current.points(), synced.points(), "keyframe {k}");
+            assert_eq!(current.num_keyframes(), synced.num_keyframes());
+            assert!(current.num_planes() > 100);
+        }
     }
 }

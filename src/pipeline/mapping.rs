@@ -356,13 +356,9 @@ mod tests {
     /// Points in keyframes, with voxel keys clustered (as a map's are), negative, and at the
     /// ends of the `i64` range.
     fn batches() -> Vec<Vec<Vec<Placed>>> {
-        let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        // uniform integers below `n`
+        let mut u = crate::spatial::uniform(0x2545_f491_4f6c_dd1d);
+        let mut next = move |n: u64| ((u() + 0.5) * n as f64) as u64;
         let point = KeyPoint {
             xyz: [0.0; 3],
             intensity: 0.0,
@@ -373,13 +369,13 @@ mod tests {
             .map(|_| {
                 (0..6)
                     .map(|_| {
-                        let centre = (next() % 40) as i64 - 20;
+                        let centre = next(40) as i64 - 20;
                         (0..500)
                             .map(|_| {
-                                let mut k = [0i64; 3].map(|_| centre + (next() % 8) as i64 - 4);
-                                match next() % 50 {
-                                    0 => k[0] = i64::MIN + (next() % 3) as i64,
-                                    1 => k[2] = i64::MAX - (next() % 3) as i64,
+                                let mut k = [0i64; 3].map(|_| centre + next(8) as i64 - 4);
+                                match next(50) {
+                                    0 => k[0] = i64::MIN + next(3) as i64,
+                                    1 => k[2] = i64::MAX - next(3) as i64,
                                     _ => {}
                                 }
                                 (k, [0.0; 3], point)

@@ -40,7 +40,7 @@ use front_end::{MotionStates, PreparedSweep};
 use mapping::GlobalMap;
 use motion::{MotionModel, Prediction};
 use report::{FrameReport, RunStatus, StageTimings, Stopwatch};
-use std::sync::mpsc::{Receiver, Sender, SyncSender, channel, sync_channel};
+use std::sync::mpsc::{Receiver, Sender, SyncSender, TryRecvError, channel, sync_channel};
 
 /// What to run (CLI options, not tuning).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -218,12 +218,41 @@ struct PendingSweep {
     correction: Option<MotionTable>,
 }
 
+/// The result of a job given to `rayon::spawn`. On a worker of the pool (a run inside
+/// `ThreadPool::install`, the estimator then being the pool's only worker with one thread) it
+/// runs the pool's pending jobs meanwhile, the spawned one among them, instead of blocking the
+/// thread that may be the one to run it; elsewhere, or once nothing is left to run here (the
+/// job then runs on another worker), it blocks. `None` when the job died.
+fn wait_in_pool<T>(result: &Receiver<T>) -> Option<T> {
+    loop {
+        match result.try_recv() {
+            Ok(v) => return Some(v),
+            Err(TryRecvError::Disconnected) => return None,
+            Err(TryRecvError::Empty) => {}
+        }
+        if rayon::yield_now() != Some(rayon::Yield::Executed) {
+            return result.recv().ok();
+        }
+    }
+}
+
+/// A local map being built in the background with the keyframe of sweep `sweep`.
+struct NextMap {
+    sweep: usize,
+    map: Receiver<LocalMap>,
+}
+
 /// The stateful per-sweep part of a run.
 struct Pipeline<'a> {
     config: &'a Config,
     rig: Rig,
     motion: MotionModel,
+    /// The map sweeps are registered against, and the one being built with the newest
+    /// keyframe (`[local_map] background_rebuild`); a map replaced keeps its buffers for the
+    /// next build.
     local_map: LocalMap,
+    next_map: Option<NextMap>,
+    spare_map: Option<LocalMap>,
     /// The sliding window (window mode with an IMU), and the IMU samples since its newest
     /// keyframe.
     window: Option<SlidingWindow>,
@@ -249,6 +278,8 @@ impl<'a> Pipeline<'a> {
             config,
             motion,
             local_map: LocalMap::new(&config.local_map),
+            next_map: None,
+            spare_map: None,
             window,
             imu_since_keyframe: Vec::new(),
             keyframes: KeyframeSelector::new(&config.keyframes),
@@ -282,6 +313,13 @@ impl<'a> Pipeline<'a> {
         let prediction = self.motion.predict(&sweep)?;
         let correction = self.redeskew(&sweep, &mut frame, &deskewed_with)?;
         self.timings.deskew_s += clock.lap();
+        // the map with the last keyframe serves from the second sweep after it
+        let index = self.frames.len();
+        let due = self.next_map.as_ref().is_some_and(|n| index >= n.sweep + 2);
+        if due || self.local_map.is_empty() {
+            self.settle_map()?;
+        }
+        self.timings.mapping_s += clock.lap();
         let mut estimate = self.register(&frame, &prediction);
         self.buffer_imu(&prediction);
         self.correct_motion(&sweep, &frame, &prediction, &mut estimate)?;
@@ -289,7 +327,25 @@ impl<'a> Pipeline<'a> {
         let (keyframe, window) = self.select_keyframe(&sweep, &frame, &mut estimate)?;
         state_final(&self.motion);
         if keyframe {
-            self.local_map.insert(&estimate.world_from_body, &frame);
+            self.settle_map()?;
+            if self.config.local_map.background_rebuild {
+                let build = self.local_map.with_keyframe(
+                    self.spare_map.take(),
+                    &estimate.world_from_body,
+                    &frame,
+                );
+                let (tx, map) = channel();
+                rayon::spawn(move || {
+                    // the receiver is gone only when the run stopped
+                    let _ = tx.send(build());
+                });
+                self.next_map = Some(NextMap {
+                    sweep: self.frames.len(),
+                    map,
+                });
+            } else {
+                self.local_map.insert(&estimate.world_from_body, &frame);
+            }
         }
         self.timings.mapping_s += clock.lap();
         self.record(&sweep, &features, &frame, &estimate, keyframe, reporter);
@@ -363,6 +419,18 @@ impl<'a> Pipeline<'a> {
                 .coords;
         }
         Ok(Some(correction))
+    }
+
+    /// Makes the map being built in the background (if any) the one sweeps are registered
+    /// against, waiting for it.
+    fn settle_map(&mut self) -> Result<()> {
+        let Some(next) = self.next_map.take() else {
+            return Ok(());
+        };
+        let map = wait_in_pool(&next.map)
+            .ok_or_else(|| Error::Internal("the local-map rebuild failed".into()))?;
+        self.spare_map = Some(std::mem::replace(&mut self.local_map, map));
+        Ok(())
     }
 
     /// Scan-to-map against the local map; the first sweep only seeds the map.
