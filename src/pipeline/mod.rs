@@ -3,12 +3,13 @@
 //! scan-to-map odometry, keyframes and maps. Every stage is one call; the math lives in the
 //! stage modules.
 //!
-//! Four threads, each fed in order through a bounded queue: `reader` (decode and sync),
+//! Five threads, each fed in order through a bounded queue: `reader` (decode and sync),
 //! `front_end` (deskew, features, merge; with `[deskew] state_lag_sweeps > 0` one sweep ahead,
 //! deskewing from a lagged state that the estimator corrects), the estimator here (prediction,
-//! registration, sliding window, local map) and `back_end` (global map, loop closure). Only the
-//! motion state flows back, to the front end, always the state after a fixed earlier sweep: the
-//! outputs do not depend on how the threads interleave.
+//! registration, sliding window, local map, whose rebuilds it hands to the pool) and
+//! `back_end` (global map) with its `loops` thread (loop closure). Only the motion state flows
+//! back, to the front end, always the state after a fixed earlier sweep, and a rebuilt local
+//! map serves from a fixed sweep on: the outputs do not depend on how the threads interleave.
 
 mod back_end;
 mod front_end;
@@ -76,9 +77,10 @@ pub struct RunOutput {
 
 /// Runs the whole recording. `progress` receives the fraction of the bag's time span done.
 ///
-/// Three threads, each seeing the sweeps in order, so the output does not depend on how they
-/// interleave: the reader (decode and sync, [`reader`]), the estimator (this thread: the
-/// per-sweep pipeline) and the back end (global map and loop closure, [`back_end`]).
+/// The threads of the module docs, each seeing the sweeps in order, so the output does not
+/// depend on how they interleave: the reader (decode and sync, [`reader`]), the front end
+/// ([`front_end`]), the estimator (this thread: the per-sweep pipeline) and the back end (global
+/// map and, on a thread of its own, loop closure: [`back_end`]).
 pub fn run(
     stream: &SensorStream,
     config: &Config,
