@@ -13,7 +13,7 @@
 //! (A rebuilt kd-tree was chosen over an incremental voxel hash: see `docs/benchmarks.md`,
 //! "Front end", for the measured build and query times.) A rebuild can run on another thread
 //! while the map keeps answering queries ([`LocalMap::with_keyframe`]; the keyframes are shared
-//! between the two maps): the run does so by default (`background_rebuild`).
+//! between the two maps): the run does so with `background_rebuild`.
 //!
 //! Correspondences (query point already in the world frame):
 //! - edge: `edge_knn` nearest edge points, the farthest within `max_dist_m`; PCA of them must be
@@ -60,8 +60,10 @@ pub struct LocalMapParams {
     pub plane_min_spread_ratio: f64,
     /// The run's scan-to-map map takes a new keyframe in the background: the sweep right after
     /// a keyframe is registered against the map without it, and the map with it serves from
-    /// the second sweep on. `false`: every sweep sees the newest keyframe, and the estimator
-    /// waits for each rebuild (docs/benchmarks.md, "Eighteenth session").
+    /// the second sweep on. Off by default: every sweep sees the newest keyframe and the
+    /// estimator waits for each rebuild. On two cores it saves no time, and on sparse clouds
+    /// (the 10 %-points street loop of the tests) it cost accuracy; with more cores it takes
+    /// the rebuild off the estimator's path (docs/benchmarks.md, "Eighteenth session").
     pub background_rebuild: bool,
 }
 
@@ -78,7 +80,7 @@ impl Default for LocalMapParams {
             edge_max_deviation_m: 0.1,
             plane_max_deviation_m: 0.1,
             plane_min_spread_ratio: 0.01,
-            background_rebuild: true,
+            background_rebuild: false,
         }
     }
 }

@@ -6,7 +6,7 @@
 //! Five threads, each fed in order through a bounded queue: `reader` (decode and sync),
 //! `front_end` (deskew, features, merge; with `[deskew] state_lag_sweeps > 0` one sweep ahead,
 //! deskewing from a lagged state that the estimator corrects), the estimator here (prediction,
-//! registration, sliding window, local map, whose rebuilds it hands to the pool) and
+//! registration, sliding window, local map, whose rebuilds it may hand to the pool) and
 //! `back_end` (global map) with its `loops` thread (loop closure). Only the motion state flows
 //! back, to the front end, always the state after a fixed earlier sweep, and a rebuilt local
 //! map serves from a fixed sweep on: the outputs do not depend on how the threads interleave.
