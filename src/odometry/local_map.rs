@@ -579,13 +579,8 @@ mod tests {
             ..Default::default()
         };
         let mut map = LocalMap::new(&params);
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut u = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        // uniform in [-0.5, 0.5)
+        let mut u = crate::spatial::uniform(0x2545_f491_4f6c_dd1d);
         let mut inserted: Vec<Inserted> = Vec::new();
         for k in 0..8 {
             let pose = Pose::from_parts(
@@ -597,9 +592,7 @@ mod tests {
             let reach = [3.0, 6.0, 16.0][k % 3];
             let mut cloud = |n: usize| -> Vec<Vector3<f64>> {
                 (0..n)
-                    .map(|_| {
-                        Vector3::new(reach * (2.0 * u() - 1.0), reach * (2.0 * u() - 1.0), u())
-                    })
+                    .map(|_| Vector3::new(reach * 2.0 * u(), reach * 2.0 * u(), u() + 0.5))
                     .collect()
             };
             let (mut edges, mut planes) = (cloud(400), cloud(1500));
