@@ -228,9 +228,36 @@ fn small_step(dx: &Vector6<f64>, p: &SolverParams) -> bool {
         && dx.fixed_rows::<3>(3).norm() < p.translation_eps_m
 }
 
+/// How many earlier iterations [`optimize`] compares each new pose with to recognise a cycle
+/// of correspondence flips (periods 2 to this).
+const CYCLE_MEMORY: usize = 4;
+
+/// `a` and `b` differ by less than the step tolerances of `p`.
+fn same_pose(a: &Pose, b: &Pose, p: &SolverParams) -> bool {
+    let d = a.inverse() * b;
+    d.rotation.angle() < p.rotation_eps_rad && d.translation.vector.norm() < p.translation_eps_m
+}
+
+/// Where `t` closes a cycle: the index into `recent` (poses at the start of earlier
+/// iterations, oldest first, the last one the start of this iteration) of the earliest pose
+/// that `t` repeats, the last one excluded (repeating it is a small step).
+fn cycle_start(recent: &[(Pose, Linearized)], t: &Pose, p: &SolverParams) -> Option<usize> {
+    let before_last = recent.len().checked_sub(1)?;
+    (0..before_last).find(|&k| recent.get(k).is_some_and(|(r, _)| same_pose(r, t, p)))
+}
+
 /// Levenberg-Marquardt from `init`. Each iteration re-associates, linearizes, and tries damped
 /// steps; a step is accepted when it does not increase the cost evaluated with the SAME
 /// correspondences (otherwise nearest-neighbour switches make the cost jump and good steps fail).
+///
+/// Near the minimum the correspondences can flip back and forth: each set's minimum lies where
+/// the other set is found, and the iterations visit the same two (or three, four) poses until
+/// `max_iterations` (on the office's loop closures half of all GICP iterations went to 17 such
+/// stages). A pose that comes back within the step tolerances of one of the last
+/// [`CYCLE_MEMORY`] iterations' ends the optimization at the member of the cycle with the
+/// lowest cost under its own correspondences, *not* converged: the iterations up to the cap
+/// would only have visited the same poses again, so the verdict is the cap's, sooner (a later
+/// stage goes on from that pose; a loop whose last stage cycles is rejected).
 pub fn optimize(
     cost: &impl CorrespondenceCost,
     init: &Pose,
@@ -243,8 +270,13 @@ pub fn optimize(
     let mut lambda = p.initial_lambda;
     let mut converged = false;
     let mut iterations = 0;
+    let mut recent: Vec<(Pose, Linearized)> = Vec::with_capacity(CYCLE_MEMORY + 1);
     while iterations < p.max_iterations && !converged && lin.num_inliers > 0 {
         iterations += 1;
+        if recent.len() > CYCLE_MEMORY {
+            recent.remove(0);
+        }
+        recent.push((t, lin.clone()));
         let mut accepted = false;
         for _ in 0..p.max_inner_iterations.max(1) {
             let Some(dx) = damped_step(&lin, lambda) else {
@@ -275,11 +307,75 @@ pub fn optimize(
         }
         assoc = associate(cost, &t, p.chunk_size);
         lin = linearize(cost, &assoc, &t, kernel, p.chunk_size);
+        if !converged && let Some(k) = cycle_start(&recent, &t, p) {
+            for (r, l) in recent.drain(k..) {
+                if l.cost < lin.cost {
+                    (t, lin) = (r, l);
+                }
+            }
+            break;
+        }
     }
     Optimized {
         target_from_source: t,
         converged,
         iterations,
         last: lin,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Targets are the source points shifted by 0.5 m along x, towards +x when the pose is
+    /// left of 0 and towards -x otherwise: every minimum lies where the other set is found.
+    struct Flipping {
+        points: Vec<Vector3<f64>>,
+    }
+
+    impl CorrespondenceCost for Flipping {
+        fn len(&self) -> usize {
+            self.points.len()
+        }
+        fn associate(&self, t: &Pose, i: usize) -> Option<usize> {
+            // Target index `i` in the +x set, `i + n` in the -x set.
+            let n = self.points.len();
+            let plus = t.translation.vector.x < 0.0;
+            (i < n).then_some(if plus { i } else { i + n })
+        }
+        fn residual(&self, t: &Pose, i: usize, j: usize) -> Option<Correspondence> {
+            let n = self.points.len();
+            let p = *self.points.get(i)?;
+            let shift = if j < n { 0.5 } else { -0.5 };
+            let q = p + Vector3::new(shift, 0.0, 0.0);
+            Some(Correspondence {
+                residual: q - t.transform_point(&p.into()).coords,
+                information: Matrix3::identity(),
+                source_point: p,
+            })
+        }
+    }
+
+    #[test]
+    fn a_cycle_of_correspondence_flips_ends_early_as_not_converged() {
+        let points = (0..8)
+            .map(|k| {
+                let a = f64::from(k);
+                Vector3::new(a.cos(), a.sin(), 0.3 * a - 1.0)
+            })
+            .collect();
+        let cost = Flipping { points };
+        let init = Pose::from_parts(
+            nalgebra::Translation3::new(0.1, 0.0, 0.0),
+            nalgebra::UnitQuaternion::identity(),
+        );
+        let p = SolverParams::default();
+        let o = optimize(&cost, &init, &RobustKernel::None, &p);
+        assert!(!o.converged);
+        // 0.1 -> -0.5 -> +0.5 -> -0.5: the third pose repeats the first (64 without the check).
+        assert!(o.iterations <= 4, "{} iterations", o.iterations);
+        assert!((o.target_from_source.translation.vector.x.abs() - 0.5).abs() < 1e-6);
+        assert_eq!(o.last.num_inliers, 8);
     }
 }
