@@ -368,26 +368,43 @@ impl PointQueue {
     }
 
     /// Removes and returns the points before `end`, keeping the queue order of both parts.
+    ///
+    /// A message that `end` splits is cut at one index when its points are in time order (the
+    /// usual case: the solid-state LiDAR's messages straddle sweep ends), with two block
+    /// copies; otherwise point by point.
     fn take_before(&mut self, end: Stamp) -> Vec<LidarPoint> {
         let inside = |(lo, hi, pts): &(Stamp, Stamp, Vec<LidarPoint>)| {
             if *hi < end {
-                pts.len()
+                (pts.len(), true)
             } else if *lo >= end {
-                0
+                (0, true)
+            } else if pts.is_sorted_by_key(|p| p.t) {
+                (pts.partition_point(|p| p.t < end), true)
             } else {
-                pts.iter().filter(|p| p.t < end).count()
+                (pts.iter().filter(|p| p.t < end).count(), false)
             }
         };
-        let counts: Vec<usize> = self.chunks.iter().map(inside).collect();
-        let total: usize = counts.iter().sum();
+        let counts: Vec<(usize, bool)> = self.chunks.iter().map(inside).collect();
+        let total: usize = counts.iter().map(|c| c.0).sum();
         let mut out = Vec::new();
         let mut rest = VecDeque::with_capacity(self.chunks.len());
-        for ((lo, hi, pts), n) in self.chunks.drain(..).zip(counts) {
+        for ((lo, hi, mut pts), (n, sorted)) in self.chunks.drain(..).zip(counts) {
             if n == 0 {
                 rest.push_back((lo, hi, pts));
             } else if n == total && n == pts.len() {
                 // the only contribution, whole: moved, not copied
                 out = pts;
+            } else if sorted {
+                let kept = pts.split_off(n);
+                if out.is_empty() && n == total {
+                    out = pts;
+                } else {
+                    out.reserve_exact(total - out.len());
+                    out.extend_from_slice(&pts);
+                }
+                if let (Some(first), Some(last)) = (kept.first(), kept.last()) {
+                    rest.push_back((first.t, last.t, kept));
+                }
             } else {
                 out.reserve_exact(total - out.len());
                 let mut kept = Vec::with_capacity(pts.len() - n);
