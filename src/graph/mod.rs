@@ -41,7 +41,10 @@ pub struct LoopParams {
     pub min_time_gap_s: f64,
     /// ... and at least this much trajectory length away.
     pub min_travel_m: f64,
-    /// After an accepted loop, this many keyframes are not queried.
+    /// After an accepted loop, this many keyframes are not queried (11: about 3.5 m at the
+    /// default keyframe spacing). Loops every 6 keyframes along a revisit added nothing over
+    /// every 12 or 18 on the four simulator scenarios, at twice or three times the
+    /// verification cost (docs/loops.md, "How often to verify").
     pub cooldown_keyframes: usize,
     /// Keyframes on either side of the candidate in its submap (LiLi-OM `lc_map_width` 20).
     pub submap_half_width: usize,
@@ -84,7 +87,7 @@ impl Default for LoopParams {
             search_radius_m: 10.0,
             min_time_gap_s: 25.0,
             min_travel_m: 15.0,
-            cooldown_keyframes: 5,
+            cooldown_keyframes: 11,
             submap_half_width: 10,
             voxel_m: 0.2,
             max_range_m: 40.0,
