@@ -141,6 +141,8 @@ impl Synchronizer {
         let mut kept = scan.points;
         let mut late = 0u64;
         let last_end = self.last_end;
+        // the time span of the kept points, in the same pass
+        let mut span: Option<(Stamp, Stamp)> = None;
         kept.retain_mut(|p| {
             if !p.xyz.iter().all(|v| v.is_finite()) {
                 return false;
@@ -148,12 +150,15 @@ impl Synchronizer {
             p.t = Stamp(p.t.0.saturating_add(offset));
             let is_late = last_end.is_some_and(|e| p.t < e);
             late += u64::from(is_late);
+            if !is_late {
+                span = Some(span.map_or((p.t, p.t), |(lo, hi)| (lo.min(p.t), hi.max(p.t))));
+            }
             !is_late
         });
         if late > 0 {
             self.report_late(idx, late, scan.header_stamp, reporter);
         }
-        let Some((lo, hi)) = time_span(&kept) else {
+        let Some((lo, hi)) = span else {
             return;
         };
         self.first_time = Some(self.first_time.map_or(lo, |f| f.min(lo)));
