@@ -221,10 +221,13 @@ pub fn gate_correspondences(
         })
         .collect();
     let mut sorted = distances_m.clone();
-    sorted.sort_by(f64::total_cmp);
-    let Some(median_m) = sorted.get(sorted.len() / 2) else {
+    if sorted.is_empty() {
         return matches;
-    };
+    }
+    // the element a full sort would put at the middle, found in linear time
+    let mid = sorted.len() / 2;
+    let (_, median_m, _) = sorted.select_nth_unstable_by(mid, f64::total_cmp);
+    let median_m = *median_m;
     let gate_m = (gate_sigmas * 1.4826 * median_m).max(gate_min_m);
     matches
         .into_iter()

@@ -195,8 +195,10 @@ impl Normal {
         if self.dists.is_empty() {
             return f64::INFINITY;
         }
-        self.dists.sort_unstable_by(f64::total_cmp);
-        let median = self.dists.get(self.dists.len() / 2).copied().unwrap_or(0.0);
+        // the element a full sort would put at the middle, found in linear time
+        let mid = self.dists.len() / 2;
+        let (_, median, _) = self.dists.select_nth_unstable_by(mid, f64::total_cmp);
+        let median = *median;
         (params.gate_sigmas * 1.4826 * median).max(params.gate_min_m)
     }
 }
