@@ -69,6 +69,52 @@ pub(crate) struct MomentGrid {
     bands: Vec<FxHashMap<[i32; 3], Moments>>,
 }
 
+/// The cells of one band.
+type Cells = FxHashMap<[i32; 3], Moments>;
+
+std::thread_local! {
+    /// The band tables of the last grid dropped on this thread, emptied: the next sweep's grid
+    /// fills them instead of growing new tables from empty (several rehashes per sweep, each
+    /// on freshly faulted pages). Only lookups read a grid, so its tables' capacity changes
+    /// nothing but time.
+    static SPARE_BANDS: std::cell::RefCell<Vec<Cells>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Emptied band tables for a new grid: this thread's spares when it has them.
+fn take_spare_bands() -> Vec<Cells> {
+    let mut bands = SPARE_BANDS
+        .try_with(|s| {
+            s.try_borrow_mut()
+                .map(|mut v| std::mem::take(&mut *v))
+                .unwrap_or_default()
+        })
+        .unwrap_or_default();
+    bands.truncate(BANDS);
+    for b in &mut bands {
+        b.clear();
+    }
+    bands.resize_with(BANDS, Cells::default);
+    bands
+}
+
+impl Drop for MomentGrid {
+    fn drop(&mut self) {
+        let mut bands = std::mem::take(&mut self.bands);
+        // a table much larger than its last use (one huge sweep) is not kept at that size
+        for b in &mut bands {
+            if b.capacity() > 4 * b.len() {
+                b.shrink_to(2 * b.len());
+            }
+        }
+        // when the thread is exiting the tables are simply freed
+        let _ = SPARE_BANDS.try_with(|s| {
+            if let Ok(mut v) = s.try_borrow_mut() {
+                *v = bands;
+            }
+        });
+    }
+}
+
 fn band_of(range_m: f64) -> usize {
     let mut band = 0;
     let mut limit = FIRST_BAND_M;
@@ -87,7 +133,7 @@ impl MomentGrid {
     ) -> MomentGrid {
         let mut grid = MomentGrid {
             cell_m: cell_m.max(1e-3),
-            bands: vec![FxHashMap::default(); BANDS],
+            bands: take_spare_bands(),
         };
         for (p, range) in points {
             let band = band_of(range);
