@@ -151,7 +151,7 @@ impl Synchronizer {
             let is_late = last_end.is_some_and(|e| p.t < e);
             late += u64::from(is_late);
             if !is_late {
-                span = Some(span.map_or((p.t, p.t), |(lo, hi)| (lo.min(p.t), hi.max(p.t))));
+                span = widen(span, p.t);
             }
             !is_late
         });
@@ -378,6 +378,7 @@ impl PointQueue {
     /// usual case: the solid-state LiDAR's messages straddle sweep ends), with two block
     /// copies; otherwise point by point.
     fn take_before(&mut self, end: Stamp) -> Vec<LidarPoint> {
+        // (how many points lie before `end`, whether they are the message's first ones)
         let inside = |(lo, hi, pts): &(Stamp, Stamp, Vec<LidarPoint>)| {
             if *hi < end {
                 (pts.len(), true)
@@ -393,15 +394,13 @@ impl PointQueue {
         let total: usize = counts.iter().map(|c| c.0).sum();
         let mut out = Vec::new();
         let mut rest = VecDeque::with_capacity(self.chunks.len());
-        for ((lo, hi, mut pts), (n, sorted)) in self.chunks.drain(..).zip(counts) {
+        for ((lo, hi, mut pts), (n, leading)) in self.chunks.drain(..).zip(counts) {
             if n == 0 {
                 rest.push_back((lo, hi, pts));
-            } else if n == total && n == pts.len() {
-                // the only contribution, whole: moved, not copied
-                out = pts;
-            } else if sorted {
+            } else if leading {
                 let kept = pts.split_off(n);
                 if out.is_empty() && n == total {
+                    // the only contribution: moved, not copied
                     out = pts;
                 } else {
                     out.reserve_exact(total - out.len());
@@ -433,9 +432,12 @@ impl PointQueue {
 
 /// Earliest and latest point time.
 fn time_span(points: &[LidarPoint]) -> Option<(Stamp, Stamp)> {
-    points.iter().fold(None, |acc: Option<(Stamp, Stamp)>, p| {
-        Some(acc.map_or((p.t, p.t), |(lo, hi)| (lo.min(p.t), hi.max(p.t))))
-    })
+    points.iter().fold(None, |span, p| widen(span, p.t))
+}
+
+/// `span` grown to include `t`.
+fn widen(span: Option<(Stamp, Stamp)>, t: Stamp) -> Option<(Stamp, Stamp)> {
+    Some(span.map_or((t, t), |(lo, hi)| (lo.min(t), hi.max(t))))
 }
 
 fn secs_to_ns(s: f64) -> i64 {

@@ -200,6 +200,18 @@ pub fn find_correspondences(
         .collect()
 }
 
+/// `gate_sigmas` robust standard deviations of `distances_m` (1.4826 x their median), at least
+/// `gate_min_m`; infinite (no gate) without distances. Reorders `distances_m`.
+pub(crate) fn robust_gate_m(distances_m: &mut [f64], gate_sigmas: f64, gate_min_m: f64) -> f64 {
+    if distances_m.is_empty() {
+        return f64::INFINITY;
+    }
+    // the element a full sort would put at the middle, found in linear time
+    let mid = distances_m.len() / 2;
+    let (_, median_m, _) = distances_m.select_nth_unstable_by(mid, f64::total_cmp);
+    (gate_sigmas * 1.4826 * *median_m).max(gate_min_m)
+}
+
 /// The outlier gate (scan-to-map's, `scan_to_map::ScanToMapParams::gate_sigmas`): keeps the
 /// correspondences whose point-to-plane / point-to-line distance at `world_from_body` is at
 /// most `gate_sigmas` robust standard deviations of this set's distances (1.4826 x their
@@ -220,15 +232,7 @@ pub fn gate_correspondences(
             m.distance_m(&p_w.coords)
         })
         .collect();
-    let mut sorted = distances_m.clone();
-    if sorted.is_empty() {
-        return matches;
-    }
-    // the element a full sort would put at the middle, found in linear time
-    let mid = sorted.len() / 2;
-    let (_, median_m, _) = sorted.select_nth_unstable_by(mid, f64::total_cmp);
-    let median_m = *median_m;
-    let gate_m = (gate_sigmas * 1.4826 * median_m).max(gate_min_m);
+    let gate_m = robust_gate_m(&mut distances_m.clone(), gate_sigmas, gate_min_m);
     matches
         .into_iter()
         .zip(distances_m)

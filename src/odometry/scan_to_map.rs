@@ -23,6 +23,7 @@
 //! Determinism: correspondence search and accumulation run in fixed chunks of `chunk_size`
 //! points in parallel; chunk results are collected in order and summed sequentially.
 
+use super::lidar_factors::robust_gate_m;
 use super::local_map::LocalMap;
 use crate::geom::Pose;
 use crate::geom::lie::{exp_so3, hat};
@@ -192,14 +193,7 @@ impl Normal {
 
     /// The gate for the next iteration: `gate_sigmas` robust sigmas of these residuals.
     fn next_gate(&mut self, params: &ScanToMapParams) -> f64 {
-        if self.dists.is_empty() {
-            return f64::INFINITY;
-        }
-        // the element a full sort would put at the middle, found in linear time
-        let mid = self.dists.len() / 2;
-        let (_, median, _) = self.dists.select_nth_unstable_by(mid, f64::total_cmp);
-        let median = *median;
-        (params.gate_sigmas * 1.4826 * median).max(params.gate_min_m)
+        robust_gate_m(&mut self.dists, params.gate_sigmas, params.gate_min_m)
     }
 }
 
