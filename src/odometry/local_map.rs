@@ -6,10 +6,14 @@
 //! around the newest keyframe, voxel-downsampled (separate leaves for edges and planes) and two
 //! immutable kd-trees are rebuilt. Keyframes beyond `max_keyframes` or farther than
 //! `max_distance_m` from the newest are dropped, so far-away content leaves the map.
-//! Each keyframe's voxel keys (at both leaf sizes) and its reach from its own position are
-//! computed once, on insert: a rebuild reuses the keys, and crops point by point only the
-//! keyframes that reach beyond `max_distance_m` (same clouds as cropping and keying every
-//! point every time; test `rebuild_is_the_crop_then_downsample_of_the_keyframes`).
+//! Each keyframe's voxel keys (at both leaf sizes), its points sorted by key and its reach from
+//! its own position are computed once, on insert. A rebuild carries the voxel order of the
+//! kept keyframes' points over from the last one (drops the keyframes that left, merges in the
+//! new one's sorted points: linear passes where sorting the gathered points again took the
+//! largest part of a rebuild) and crops point by point only the keyframes that reach beyond
+//! `max_distance_m` (same clouds as cropping, keying and sorting every point every time; tests
+//! `rebuild_is_the_crop_then_downsample_of_the_keyframes`,
+//! `carried_voxel_order_equals_a_fresh_downsample`).
 //! (A rebuilt kd-tree was chosen over an incremental voxel hash: see `docs/benchmarks.md`,
 //! "Front end", for the measured build and query times.) A rebuild can run on another thread
 //! while the map keeps answering queries ([`LocalMap::with_keyframe`]; the keyframes are shared
@@ -106,6 +110,8 @@ pub struct PlaneMatch {
 /// One keyframe's features in the world frame.
 #[derive(Clone, Debug)]
 struct MapKeyframe {
+    /// Insertion number: later keyframes have larger ones.
+    seq: u64,
     t: Stamp,
     position: Vector3<f64>,
     edges: KeyframeCloud,
@@ -119,6 +125,8 @@ struct KeyframeCloud {
     points: Vec<Vector3<f64>>,
     /// `voxel_key` of each point at the leaf size (empty when the leaf does not downsample).
     keys: Vec<[i64; 3]>,
+    /// The points in voxel order (empty when the leaf does not downsample).
+    order: Vec<Ordered>,
     /// The largest distance of a point from the keyframe's position (m); infinite when a
     /// point is not finite, so such a cloud always takes the per-point crop.
     reach_m: f64,
@@ -129,13 +137,180 @@ struct KeyframeCloud {
 /// rounding cannot put any of its points outside (the per-point test would keep them all).
 const CROP_SLACK_REL: f64 = 1e-9;
 
+/// A point of a keyframe cloud in voxel order: its voxel key, then its keyframe's `seq` and
+/// its index there. Sorting a rebuild's gathered points (keyframes in order, each in index
+/// order) by voxel key and gathering position gives the same order, which is what the
+/// downsample visits (`spatial::voxel_downsample_keyed`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+struct Ordered {
+    key: [i64; 3],
+    seq: u64,
+    index: u32,
+}
+
+/// The points of one cloud of every kept keyframe in voxel order (before the crop): the next
+/// rebuild drops the keyframes that left and merges in the new one (linear passes) instead of
+/// sorting what it gathers.
+#[derive(Clone, Debug, Default)]
+struct VoxelRuns {
+    /// The keyframes gathered, ascending.
+    seqs: Vec<u64>,
+    entries: Vec<Ordered>,
+    /// The buffer the next update writes into.
+    spare: Vec<Ordered>,
+}
+
+impl VoxelRuns {
+    /// The voxel order of the clouds `pick` takes from `keyframes` (ascending `seq`, all
+    /// gathered whole): from `prev`, the order of an earlier rebuild, when the keyframes are
+    /// `prev`'s, less any that left, plus a newer one; else sorted afresh.
+    fn update(
+        prev: Option<VoxelRuns>,
+        keyframes: &VecDeque<Arc<MapKeyframe>>,
+        pick: fn(&MapKeyframe) -> &KeyframeCloud,
+    ) -> VoxelRuns {
+        let seqs: Vec<u64> = keyframes.iter().map(|k| k.seq).collect();
+        let (Some(newest), Some(&last)) = (keyframes.back(), seqs.last()) else {
+            return VoxelRuns::default();
+        };
+        let older = seqs.get(..seqs.len() - 1).unwrap_or(&[]);
+        let follows = |p: &VoxelRuns| {
+            p.seqs.last().is_none_or(|&s| s < last)
+                && older.iter().all(|s| p.seqs.binary_search(s).is_ok())
+        };
+        match prev {
+            Some(mut prev) if follows(&prev) => {
+                // which of `prev`'s keyframes stay, by `seq - first`
+                let first = prev.seqs.first().copied().unwrap_or(last);
+                let mut stays =
+                    vec![false; prev.seqs.last().map_or(0, |&s| s - first + 1) as usize];
+                for s in older {
+                    if let Some(b) = stays.get_mut((s - first) as usize) {
+                        *b = true;
+                    }
+                }
+                let kept = prev.entries.iter().copied().filter(|e| {
+                    e.seq
+                        .checked_sub(first)
+                        .and_then(|d| stays.get(d as usize))
+                        .is_some_and(|&b| b)
+                });
+                let mut out = std::mem::take(&mut prev.spare);
+                out.clear();
+                merge_sorted(&mut out, kept, &pick(newest).order);
+                VoxelRuns {
+                    seqs,
+                    entries: out,
+                    spare: prev.entries,
+                }
+            }
+            _ => {
+                let mut entries: Vec<Ordered> = keyframes
+                    .iter()
+                    .flat_map(|k| pick(k).order.iter().copied())
+                    .collect();
+                entries.sort_unstable();
+                VoxelRuns {
+                    seqs,
+                    entries,
+                    spare: Vec::new(),
+                }
+            }
+        }
+    }
+
+    /// Per voxel, in key order, the point closest to the centroid of the voxel's points
+    /// within `max_d` of `center` (ties: the first in gathering order), as
+    /// `spatial::voxel_downsample_keyed` picks it from the points a rebuild gathers: the
+    /// centroid summed in gathering order, and the same crop (every point of a keyframe wholly
+    /// within `max_d`, else point by point).
+    fn closest_to_centroids(
+        &self,
+        keyframes: &VecDeque<Arc<MapKeyframe>>,
+        pick: fn(&MapKeyframe) -> &KeyframeCloud,
+        center: &Vector3<f64>,
+        max_d: f64,
+        out: &mut Vec<[f64; 3]>,
+    ) {
+        let first = self.seqs.first().copied().unwrap_or(0);
+        // each gathered keyframe's cloud by `seq - first`, and whether it is taken whole
+        let mut clouds: Vec<Option<(&KeyframeCloud, bool)>> =
+            vec![None; self.seqs.last().map_or(0, |&s| s - first + 1) as usize];
+        for k in keyframes {
+            if let Some(slot) = k
+                .seq
+                .checked_sub(first)
+                .and_then(|d| clouds.get_mut(d as usize))
+            {
+                let c = pick(k);
+                *slot = Some((c, c.wholly_within(&k.position, center, max_d)));
+            }
+        }
+        let max_d2 = max_d.powi(2);
+        let point = |e: &Ordered| {
+            let (cloud, whole) = clouds.get(e.seq.checked_sub(first)? as usize)?.as_ref()?;
+            let p = cloud.points.get(e.index as usize)?;
+            (*whole || (p - center).norm_squared() <= max_d2).then_some(p)
+        };
+        for run in self.entries.chunk_by(|a, b| a.key == b.key) {
+            let mut sum = Vector3::zeros();
+            let mut n = 0usize;
+            for p in run.iter().filter_map(point) {
+                sum += p;
+                n += 1;
+            }
+            if n == 0 {
+                continue;
+            }
+            let mean = sum / n as f64;
+            let mut best = (f64::INFINITY, None);
+            for p in run.iter().filter_map(point) {
+                let d = (p - mean).norm_squared();
+                if d < best.0 {
+                    best = (d, Some(p));
+                }
+            }
+            if let Some(p) = best.1 {
+                out.push([p.x, p.y, p.z]);
+            }
+        }
+    }
+}
+
+/// `a` (sorted) and `b` (sorted) merged into `out`; no entry of `a` equals one of `b`.
+fn merge_sorted(out: &mut Vec<Ordered>, a: impl Iterator<Item = Ordered>, b: &[Ordered]) {
+    let mut b = b.iter().copied().peekable();
+    for x in a {
+        while let Some(y) = b.next_if(|y| *y < x) {
+            out.push(y);
+        }
+        out.push(x);
+    }
+    out.extend(b);
+}
+
 impl KeyframeCloud {
-    fn new(points: Vec<Vector3<f64>>, position: &Vector3<f64>, leaf_m: f64) -> KeyframeCloud {
-        let keys = if downsamples(leaf_m) {
+    fn new(
+        points: Vec<Vector3<f64>>,
+        position: &Vector3<f64>,
+        leaf_m: f64,
+        seq: u64,
+    ) -> KeyframeCloud {
+        let keys: Vec<[i64; 3]> = if downsamples(leaf_m) {
             points.iter().map(|p| voxel_key(p, leaf_m)).collect()
         } else {
             Vec::new()
         };
+        // (a cloud of 2^32 points or more keeps no order: its rebuilds take the sort)
+        let mut order: Vec<Ordered> = match u32::try_from(keys.len()) {
+            Ok(_) => keys
+                .iter()
+                .zip(0u32..)
+                .map(|(&key, index)| Ordered { key, seq, index })
+                .collect(),
+            Err(_) => Vec::new(),
+        };
+        order.sort_unstable();
         let reach_m = points.iter().fold(0.0_f64, |reach, p| {
             let d = (p - position).norm();
             if d.is_finite() {
@@ -147,8 +322,15 @@ impl KeyframeCloud {
         KeyframeCloud {
             points,
             keys,
+            order,
             reach_m,
         }
+    }
+
+    /// Gathered whole by a rebuild around `center` (no per-point crop): the triangle
+    /// inequality puts every point within `max_d`.
+    fn wholly_within(&self, position: &Vector3<f64>, center: &Vector3<f64>, max_d: f64) -> bool {
+        (position - center).norm() + self.reach_m <= max_d * (1.0 - CROP_SLACK_REL)
     }
 }
 
@@ -163,6 +345,9 @@ pub struct LocalMap {
     plane_index: KnnIndex,
     /// The gathered edge and plane points of the last rebuild, kept for their capacity.
     scratch: [Gathered; 2],
+    /// The last rebuild's edge and plane points in voxel order, if it gathered every
+    /// keyframe whole.
+    runs: [Option<VoxelRuns>; 2],
 }
 
 /// Points (and their voxel keys) gathered for one cloud of a rebuild.
@@ -182,6 +367,7 @@ impl LocalMap {
             edge_index: KnnIndex::new(&[]),
             plane_index: KnnIndex::new(&[]),
             scratch: Default::default(),
+            runs: Default::default(),
         }
     }
 
@@ -210,6 +396,7 @@ impl LocalMap {
             edge_index: KnnIndex::new(&[]),
             plane_index: KnnIndex::new(&[]),
             scratch: spare.scratch,
+            runs: self.runs.clone(),
         };
         move || {
             next.add(keyframe);
@@ -223,18 +410,23 @@ impl LocalMap {
             world_from_body.transform_point(&p.xyz.into()).coords
         };
         let position = world_from_body.translation.vector;
+        // (the newest keyframe is never dropped, so the numbers only grow)
+        let seq = self.keyframes.back().map_or(0, |k| k.seq + 1);
         MapKeyframe {
+            seq,
             t: frame.t_ref,
             position,
             edges: KeyframeCloud::new(
                 frame.edges.iter().map(to_world).collect(),
                 &position,
                 self.params.edge_leaf_m,
+                seq,
             ),
             planes: KeyframeCloud::new(
                 frame.planes.iter().map(to_world).collect(),
                 &position,
                 self.params.plane_leaf_m,
+                seq,
             ),
         }
     }
@@ -264,7 +456,7 @@ impl LocalMap {
             for k in keyframes {
                 // (`c.keys` is empty when the leaf does not thin: then so are `keys`)
                 let c = pick(k);
-                if (k.position - center).norm() + c.reach_m <= max_d * (1.0 - CROP_SLACK_REL) {
+                if c.wholly_within(&k.position, center, max_d) {
                     pts.extend_from_slice(&c.points);
                     keys.extend_from_slice(&c.keys);
                     continue;
@@ -280,15 +472,29 @@ impl LocalMap {
         let build = |pick: fn(&MapKeyframe) -> &KeyframeCloud,
                      leaf_m: f64,
                      buf: &mut Gathered,
+                     runs: &mut Option<VoxelRuns>,
                      mut pts: Vec<[f64; 3]>| {
-            gather(pick, buf);
-            let kept = if downsamples(leaf_m) && buf.keys.len() == buf.points.len() {
-                voxel_downsample_keyed(&buf.points, &buf.keys, |p| *p)
-            } else {
-                voxel_downsample(&buf.points, leaf_m, |p| *p)
-            };
             pts.clear();
-            pts.extend(kept.iter().map(|p| [p.x, p.y, p.z]));
+            // The last rebuild's voxel order, updated, gives the downsample without sorting
+            // (the same points in the same order).
+            let ordered = downsamples(leaf_m)
+                && keyframes
+                    .iter()
+                    .all(|k| pick(k).order.len() == pick(k).points.len());
+            if ordered {
+                let next = VoxelRuns::update(runs.take(), keyframes, pick);
+                next.closest_to_centroids(keyframes, pick, center, max_d, &mut pts);
+                *runs = Some(next);
+            } else {
+                *runs = None;
+                gather(pick, buf);
+                let kept = if downsamples(leaf_m) && buf.keys.len() == buf.points.len() {
+                    voxel_downsample_keyed(&buf.points, &buf.keys, |p| *p)
+                } else {
+                    voxel_downsample(&buf.points, leaf_m, |p| *p)
+                };
+                pts.extend(kept.iter().map(|p| [p.x, p.y, p.z]));
+            }
             let index = KnnIndex::new(&pts);
             (pts, index)
         };
@@ -297,11 +503,20 @@ impl LocalMap {
             std::mem::take(&mut self.planes),
         );
         let [edge_buf, plane_buf] = &mut self.scratch;
+        let [edge_runs, plane_runs] = &mut self.runs;
         let (edge_leaf_m, plane_leaf_m) = (self.params.edge_leaf_m, self.params.plane_leaf_m);
         // The two clouds are independent: built side by side (each result is the same as alone).
         let ((edges, edge_index), (planes, plane_index)) = rayon::join(
-            || build(|k| &k.edges, edge_leaf_m, edge_buf, old_edges),
-            || build(|k| &k.planes, plane_leaf_m, plane_buf, old_planes),
+            || build(|k| &k.edges, edge_leaf_m, edge_buf, edge_runs, old_edges),
+            || {
+                build(
+                    |k| &k.planes,
+                    plane_leaf_m,
+                    plane_buf,
+                    plane_runs,
+                    old_planes,
+                )
+            },
         );
         self.edges = edges;
         self.planes = planes;
@@ -632,6 +847,83 @@ mod tests {
         assert!(want_planes.len() > 100 && want_edges.len() > 100);
         assert_eq!(edges, want_edges.as_slice());
         assert_eq!(planes, want_planes.as_slice());
+    }
+
+    /// After every insert of a long walk that leaves and comes back (keyframes dropped by
+    /// count, and in the middle of the queue by distance; clouds cropped), the map is the
+    /// crop-then-downsample of the kept keyframes' points: the voxel order carried from
+    /// rebuild to rebuild (`VoxelRuns::update`) and sorting everything afresh give the same
+    /// clouds.
+    #[test]
+    fn carried_voxel_order_equals_a_fresh_downsample() {
+        let params = LocalMapParams {
+            max_distance_m: 20.0,
+            max_keyframes: 6,
+            ..Default::default()
+        };
+        let mut map = LocalMap::new(&params);
+        let mut u = crate::spatial::uniform(0x51_7cc1_b727_220a);
+        let mut kept: Vec<Inserted> = Vec::new();
+        let mut dropped_inside = false;
+        for k in 0..24 {
+            // out along x and back, with a detour far along y at k = 8 and 9
+            let x = 3.0 * (12.0 - (k as f64 - 12.0).abs());
+            let y = if (8..10).contains(&k) { 40.0 } else { 0.0 };
+            let pose = Pose::from_parts(
+                Translation3::new(x, y, 0.0),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1 * k as f64),
+            );
+            let mut cloud = |n: usize| -> Vec<Vector3<f64>> {
+                (0..n)
+                    .map(|_| Vector3::new(8.0 * u(), 8.0 * u(), 0.5 * u()))
+                    .collect()
+            };
+            let (edges, planes) = (cloud(200), cloud(900));
+            map.insert(&pose, &frame(edges.clone(), planes.clone()));
+            let to_world = |v: &Vec<Vector3<f64>>| -> Vec<Vector3<f64>> {
+                v.iter()
+                    .map(|p| pose.transform_point(&(*p).into()).coords)
+                    .collect()
+            };
+            // the reference keyframe selection: at each insert, those within reach of the
+            // newest, then the newest few
+            let newest = pose.translation.vector;
+            kept.push((pose, to_world(&edges), to_world(&planes)));
+            kept.retain(|(p, _, _)| (p.translation.vector - newest).norm() <= 20.0);
+            while kept.len() > params.max_keyframes {
+                kept.remove(0);
+            }
+            dropped_inside |= k > 10 && kept.len() < params.max_keyframes;
+            assert_eq!(map.num_keyframes(), kept.len(), "keyframe {k}");
+            let reference = |pick: fn(&Inserted) -> &Vec<Vector3<f64>>, leaf_m: f64| {
+                let all: Vec<Vector3<f64>> = kept
+                    .iter()
+                    .flat_map(|k| pick(k).iter())
+                    .filter(|p| (*p - newest).norm_squared() <= 20.0f64.powi(2))
+                    .copied()
+                    .collect();
+                let down = voxel_downsample(&all, leaf_m, |p| *p);
+                down.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>()
+            };
+            let (edges, planes) = map.points();
+            assert_eq!(
+                edges,
+                reference(|k| &k.1, params.edge_leaf_m).as_slice(),
+                "{k}"
+            );
+            assert_eq!(
+                planes,
+                reference(|k| &k.2, params.plane_leaf_m).as_slice(),
+                "{k}"
+            );
+            // the carried order holds the kept keyframes' points, no more
+            let carried = map.runs[1].as_ref().map(|r| r.entries.len());
+            assert_eq!(carried, Some(kept.iter().map(|k| k.2.len()).sum()), "{k}");
+        }
+        assert!(
+            dropped_inside,
+            "the walk never dropped a keyframe by distance"
+        );
     }
 
     /// A map built by `with_keyframe` (the keyframes shared, a spare map's buffers reused) is
