@@ -180,6 +180,23 @@ impl VoxelRuns {
         };
         match prev {
             Some(mut prev) if follows(&prev) => {
+                let newest = &pick(newest).order;
+                let mut out = std::mem::take(&mut prev.spare);
+                out.clear();
+                // Entries of keyframes that left are skipped where the points are looked up
+                // (`closest_to_centroids`), so they may stay a while: dropped once they are a
+                // third of the entries; until then the new keyframe's points are merged in by
+                // binary search and block copies.
+                let live: usize = keyframes.iter().map(|k| pick(k).order.len()).sum();
+                let stale = (prev.entries.len() + newest.len()).saturating_sub(live);
+                if 2 * stale <= live {
+                    merge_into_runs(&mut out, &prev.entries, newest);
+                    return VoxelRuns {
+                        seqs,
+                        entries: out,
+                        spare: prev.entries,
+                    };
+                }
                 // which of `prev`'s keyframes stay, by `seq - first`
                 let first = prev.seqs.first().copied().unwrap_or(last);
                 let mut stays =
@@ -195,9 +212,7 @@ impl VoxelRuns {
                         .and_then(|d| stays.get(d as usize))
                         .is_some_and(|&b| b)
                 });
-                let mut out = std::mem::take(&mut prev.spare);
-                out.clear();
-                merge_sorted(&mut out, kept, &pick(newest).order);
+                merge_sorted(&mut out, kept, newest);
                 VoxelRuns {
                     seqs,
                     entries: out,
@@ -275,6 +290,21 @@ impl VoxelRuns {
             }
         }
     }
+}
+
+/// `a` (sorted) and `b` (sorted, short) merged into `out`: each entry of `b` placed by binary
+/// search, the runs of `a` between them copied whole. No entry of `a` equals one of `b`.
+fn merge_into_runs(out: &mut Vec<Ordered>, a: &[Ordered], b: &[Ordered]) {
+    out.reserve(a.len() + b.len());
+    let mut rest = a;
+    for y in b {
+        let at = rest.partition_point(|x| x < y);
+        let (before, after) = rest.split_at(at);
+        out.extend_from_slice(before);
+        out.push(*y);
+        rest = after;
+    }
+    out.extend_from_slice(rest);
 }
 
 /// `a` (sorted) and `b` (sorted) merged into `out`; no entry of `a` equals one of `b`.
@@ -864,7 +894,7 @@ mod tests {
         let mut map = LocalMap::new(&params);
         let mut u = crate::spatial::uniform(0x51_7cc1_b727_220a);
         let mut kept: Vec<Inserted> = Vec::new();
-        let mut dropped_inside = false;
+        let (mut dropped_inside, mut carried_stale) = (false, false);
         for k in 0..24 {
             // out along x and back, with a detour far along y at k = 8 and 9
             let x = 3.0 * (12.0 - (k as f64 - 12.0).abs());
@@ -916,13 +946,17 @@ mod tests {
                 reference(|k| &k.2, params.plane_leaf_m).as_slice(),
                 "{k}"
             );
-            // the carried order holds the kept keyframes' points, no more
-            let carried = map.runs[1].as_ref().map(|r| r.entries.len());
-            assert_eq!(carried, Some(kept.iter().map(|k| k.2.len()).sum()), "{k}");
+            // the carried order holds the kept keyframes' points, and at most half as many
+            // again of keyframes that left
+            let live: usize = kept.iter().map(|k| k.2.len()).sum();
+            let carried = map.runs[1].as_ref().map_or(0, |r| r.entries.len());
+            assert!(carried >= live && 2 * (carried - live) <= live, "{k}");
+            carried_stale |= carried > live;
         }
+        assert!(dropped_inside, "no keyframe was dropped by distance");
         assert!(
-            dropped_inside,
-            "the walk never dropped a keyframe by distance"
+            carried_stale,
+            "the carried order never held a keyframe that left"
         );
     }
 
