@@ -654,26 +654,41 @@ pub(crate) fn select(
     let mut edges = Vec::with_capacity(cap(cfg.max_edges_per_sector));
     let mut planes = Vec::with_capacity(cap(cfg.max_planes_per_sector));
     // candidates of one sector, reused across sectors
-    let (mut e, mut p) = (Vec::new(), Vec::new());
+    let mut scratch = Candidates::default();
+    // (sectors are consecutive index ranges, each selection in index order: so is the whole)
     for (lo, hi) in cfg.sector_ranges(n) {
-        select_sector(ev, lo, hi, cfg, (&mut e, &mut p), (&mut edges, &mut planes));
+        select_sector(ev, lo, hi, cfg, &mut scratch, (&mut edges, &mut planes));
     }
-    edges.sort_unstable_by_key(|(i, _)| *i);
-    planes.sort_unstable();
     (edges, planes)
 }
 
 /// Edge candidates of a sector: (rank, -bend, index, label).
 type EdgeCandidate = (u8, f64, usize, FeatureLabel);
 
+/// A sector's edge and plane candidates (plane: score, index), and the copies [`keep_best`]
+/// selects on.
+#[derive(Default)]
+struct Candidates {
+    edges: Vec<EdgeCandidate>,
+    planes: Vec<(f64, usize)>,
+    edges_copy: Vec<EdgeCandidate>,
+    planes_copy: Vec<(f64, usize)>,
+}
+
 fn select_sector(
     ev: &[PointEval],
     lo: usize,
     hi: usize,
     cfg: &ChannelConfig,
-    (e, p): (&mut Vec<EdgeCandidate>, &mut Vec<(f64, usize)>),
+    c: &mut Candidates,
     (edges, planes): (&mut Vec<(usize, FeatureLabel)>, &mut Vec<usize>),
 ) {
+    let Candidates {
+        edges: e,
+        planes: p,
+        edges_copy,
+        planes_copy,
+    } = c;
     let sector = ev.get(lo..hi).unwrap_or(&[]);
     // Breaks first (rank 0), then lines by decreasing bend; ties by index.
     e.clear();
@@ -685,7 +700,7 @@ fn select_sector(
                 (rank, -p.bend, lo + j, l)
             })
     }));
-    keep_best(e, cfg.max_edges_per_sector, |a, b| {
+    keep_best(e, cfg.max_edges_per_sector, edges_copy, |a, b| {
         a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2))
     });
     edges.extend(e.iter().map(|&(_, _, i, l)| (i, l)));
@@ -697,20 +712,31 @@ fn select_sector(
             .filter(|(_, p)| p.is_plane())
             .filter_map(|(j, p)| p.plane_score.map(|s| (s, lo + j))),
     );
-    keep_best(p, cfg.max_planes_per_sector, |a, b| {
+    keep_best(p, cfg.max_planes_per_sector, planes_copy, |a, b| {
         a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
     });
     planes.extend(p.iter().map(|&(_, i)| i));
 }
 
-/// Keeps the `cap` smallest items under the total order `cmp` (in no particular order; the
-/// caller sorts the selection by index). A selection instead of a full sort: the order is total
-/// (ties broken by index), so the kept set is the same.
-fn keep_best<T>(v: &mut Vec<T>, cap: usize, cmp: impl Fn(&T, &T) -> std::cmp::Ordering) {
+/// Keeps the `cap` smallest items of `v` under the total order `cmp`, in their order in `v`:
+/// the `cap`-th smallest is found by a selection on a copy (`scratch`), and the items not
+/// after it stay. The order is total (ties broken by index), so exactly `cap` stay, the set a
+/// full sort would keep.
+fn keep_best<T: Copy>(
+    v: &mut Vec<T>,
+    cap: usize,
+    scratch: &mut Vec<T>,
+    cmp: impl Fn(&T, &T) -> std::cmp::Ordering,
+) {
+    if v.len() <= cap {
+        return;
+    }
     if cap == 0 {
         v.clear();
-    } else if v.len() > cap {
-        v.select_nth_unstable_by(cap - 1, &cmp);
-        v.truncate(cap);
+        return;
     }
+    scratch.clear();
+    scratch.extend_from_slice(v);
+    let (_, &mut last, _) = scratch.select_nth_unstable_by(cap - 1, &cmp);
+    v.retain(|x| cmp(x, &last) != std::cmp::Ordering::Greater);
 }
