@@ -142,25 +142,26 @@ impl Synchronizer {
         let mut late = 0u64;
         let last_end = self.last_end;
         // the time span of the kept points, in the same pass
-        let mut span: Option<(Stamp, Stamp)> = None;
+        let (mut lo, mut hi) = (Stamp(i64::MAX), Stamp(i64::MIN));
         kept.retain_mut(|p| {
             if !p.xyz.iter().all(|v| v.is_finite()) {
                 return false;
             }
             p.t = Stamp(p.t.0.saturating_add(offset));
-            let is_late = last_end.is_some_and(|e| p.t < e);
-            late += u64::from(is_late);
-            if !is_late {
-                span = widen(span, p.t);
+            if last_end.is_some_and(|e| p.t < e) {
+                late += 1;
+                return false;
             }
-            !is_late
+            lo = lo.min(p.t);
+            hi = hi.max(p.t);
+            true
         });
         if late > 0 {
             self.report_late(idx, late, scan.header_stamp, reporter);
         }
-        let Some((lo, hi)) = span else {
+        if kept.is_empty() {
             return;
-        };
+        }
         self.first_time = Some(self.first_time.map_or(lo, |f| f.min(lo)));
         self.advance_watermark(hi);
         if Some(scan.sensor) == self.primary {
