@@ -307,9 +307,9 @@ pub fn downsamples(leaf_m: f64) -> bool {
     leaf_m > 0.0
 }
 
-/// [`voxel_downsample`] of `items` whose voxel keys (`voxel_key` of each item's position at
-/// the leaf size, one per item) are already known, e.g. kept from an earlier pass.
-pub fn voxel_downsample_keyed<T: Clone + Sync>(
+/// [`voxel_downsample`] of `items` with their voxel keys (`voxel_key` of each item's position
+/// at the leaf size, one per item).
+fn voxel_downsample_keyed<T: Clone + Sync>(
     items: &[T],
     keys: &[[i64; 3]],
     pos: impl Fn(&T) -> Vector3<f64> + Sync,

@@ -6,8 +6,8 @@
 //! around the newest keyframe, voxel-downsampled (separate leaves for edges and planes) and two
 //! immutable kd-trees are rebuilt. Keyframes beyond `max_keyframes` or farther than
 //! `max_distance_m` from the newest are dropped, so far-away content leaves the map.
-//! Each keyframe's voxel keys (at both leaf sizes), its points sorted by key and its reach from
-//! its own position are computed once, on insert. A rebuild carries the voxel order of the
+//! Each keyframe's points sorted by voxel key (at both leaf sizes) and its reach from its own
+//! position are computed once, on insert. A rebuild carries the voxel order of the
 //! kept keyframes' points over from the last one (drops the keyframes that left, merges in the
 //! new one's sorted points: linear passes where sorting the gathered points again took the
 //! largest part of a rebuild) and crops point by point only the keyframes that reach beyond
@@ -32,9 +32,7 @@
 
 use crate::geom::Pose;
 use crate::merge::MergedFrame;
-use crate::spatial::{
-    KnnIndex, Neighbour, downsamples, scatter, voxel_downsample, voxel_downsample_keyed, voxel_key,
-};
+use crate::spatial::{KnnIndex, Neighbour, downsamples, scatter, voxel_key};
 use crate::time::Stamp;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -119,13 +117,12 @@ struct MapKeyframe {
 }
 
 /// A keyframe's edge or plane points (world frame) with what every rebuild needs of them:
-/// their voxel keys at the cloud's leaf size and their reach from the keyframe's position.
+/// their voxel order at the cloud's leaf size and their reach from the keyframe's position.
 #[derive(Clone, Debug)]
 struct KeyframeCloud {
     points: Vec<Vector3<f64>>,
-    /// `voxel_key` of each point at the leaf size (empty when the leaf does not downsample).
-    keys: Vec<[i64; 3]>,
-    /// The points in voxel order (empty when the leaf does not downsample).
+    /// The points in voxel order at the cloud's leaf size (empty when the leaf does not
+    /// downsample).
     order: Vec<Ordered>,
     /// The largest distance of a point from the keyframe's position (m); infinite when a
     /// point is not finite, so such a cloud always takes the per-point crop.
@@ -140,12 +137,12 @@ const CROP_SLACK_REL: f64 = 1e-9;
 /// A point of a keyframe cloud in voxel order: its voxel key, then its keyframe's `seq` and
 /// its index there. Sorting a rebuild's gathered points (keyframes in order, each in index
 /// order) by voxel key and gathering position gives the same order, which is what the
-/// downsample visits (`spatial::voxel_downsample_keyed`).
+/// downsample visits (`spatial::voxel_downsample`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 struct Ordered {
     key: [i64; 3],
     seq: u64,
-    index: u32,
+    index: usize,
 }
 
 /// The points of one cloud of every kept keyframe in voxel order (before the crop): the next
@@ -161,9 +158,9 @@ struct VoxelRuns {
 }
 
 impl VoxelRuns {
-    /// The voxel order of the clouds `pick` takes from `keyframes` (ascending `seq`, all
-    /// gathered whole): from `prev`, the order of an earlier rebuild, when the keyframes are
-    /// `prev`'s, less any that left, plus a newer one; else sorted afresh.
+    /// The voxel order of the clouds `pick` takes from `keyframes` (ascending `seq`): from
+    /// `prev`, the order of an earlier rebuild, when the keyframes are `prev`'s, less any that
+    /// left, plus a newer one; else sorted afresh.
     fn update(
         prev: Option<VoxelRuns>,
         keyframes: &VecDeque<Arc<MapKeyframe>>,
@@ -181,38 +178,18 @@ impl VoxelRuns {
         match prev {
             Some(mut prev) if follows(&prev) => {
                 let newest = &pick(newest).order;
-                let mut out = std::mem::take(&mut prev.spare);
-                out.clear();
                 // Entries of keyframes that left are skipped where the points are looked up
                 // (`closest_to_centroids`), so they may stay a while: dropped once they are a
-                // third of the entries; until then the new keyframe's points are merged in by
-                // binary search and block copies.
+                // third of the entries. The new keyframe's points are merged in by binary
+                // search and block copies.
                 let live: usize = keyframes.iter().map(|k| pick(k).order.len()).sum();
                 let stale = (prev.entries.len() + newest.len()).saturating_sub(live);
-                if 2 * stale <= live {
-                    merge_into_runs(&mut out, &prev.entries, newest);
-                    return VoxelRuns {
-                        seqs,
-                        entries: out,
-                        spare: prev.entries,
-                    };
+                if 2 * stale > live {
+                    prev.entries.retain(|e| older.binary_search(&e.seq).is_ok());
                 }
-                // which of `prev`'s keyframes stay, by `seq - first`
-                let first = prev.seqs.first().copied().unwrap_or(last);
-                let mut stays =
-                    vec![false; prev.seqs.last().map_or(0, |&s| s - first + 1) as usize];
-                for s in older {
-                    if let Some(b) = stays.get_mut((s - first) as usize) {
-                        *b = true;
-                    }
-                }
-                let kept = prev.entries.iter().copied().filter(|e| {
-                    e.seq
-                        .checked_sub(first)
-                        .and_then(|d| stays.get(d as usize))
-                        .is_some_and(|&b| b)
-                });
-                merge_sorted(&mut out, kept, newest);
+                let mut out = std::mem::take(&mut prev.spare);
+                out.clear();
+                merge_into_runs(&mut out, &prev.entries, newest);
                 VoxelRuns {
                     seqs,
                     entries: out,
@@ -236,7 +213,7 @@ impl VoxelRuns {
 
     /// Per voxel, in key order, the point closest to the centroid of the voxel's points
     /// within `max_d` of `center` (ties: the first in gathering order), as
-    /// `spatial::voxel_downsample_keyed` picks it from the points a rebuild gathers: the
+    /// `spatial::voxel_downsample` picks it from the points a rebuild gathers: the
     /// centroid summed in gathering order, and the same crop (every point of a keyframe wholly
     /// within `max_d`, else point by point).
     fn closest_to_centroids(
@@ -264,7 +241,7 @@ impl VoxelRuns {
         let max_d2 = max_d.powi(2);
         let point = |e: &Ordered| {
             let (cloud, whole) = clouds.get(e.seq.checked_sub(first)? as usize)?.as_ref()?;
-            let p = cloud.points.get(e.index as usize)?;
+            let p = cloud.points.get(e.index)?;
             (*whole || (p - center).norm_squared() <= max_d2).then_some(p)
         };
         for run in self.entries.chunk_by(|a, b| a.key == b.key) {
@@ -307,18 +284,6 @@ fn merge_into_runs(out: &mut Vec<Ordered>, a: &[Ordered], b: &[Ordered]) {
     out.extend_from_slice(rest);
 }
 
-/// `a` (sorted) and `b` (sorted) merged into `out`; no entry of `a` equals one of `b`.
-fn merge_sorted(out: &mut Vec<Ordered>, a: impl Iterator<Item = Ordered>, b: &[Ordered]) {
-    let mut b = b.iter().copied().peekable();
-    for x in a {
-        while let Some(y) = b.next_if(|y| *y < x) {
-            out.push(y);
-        }
-        out.push(x);
-    }
-    out.extend(b);
-}
-
 impl KeyframeCloud {
     fn new(
         points: Vec<Vector3<f64>>,
@@ -326,19 +291,18 @@ impl KeyframeCloud {
         leaf_m: f64,
         seq: u64,
     ) -> KeyframeCloud {
-        let keys: Vec<[i64; 3]> = if downsamples(leaf_m) {
-            points.iter().map(|p| voxel_key(p, leaf_m)).collect()
+        let mut order: Vec<Ordered> = if downsamples(leaf_m) {
+            points
+                .iter()
+                .enumerate()
+                .map(|(index, p)| Ordered {
+                    key: voxel_key(p, leaf_m),
+                    seq,
+                    index,
+                })
+                .collect()
         } else {
             Vec::new()
-        };
-        // (a cloud of 2^32 points or more keeps no order: its rebuilds take the sort)
-        let mut order: Vec<Ordered> = match u32::try_from(keys.len()) {
-            Ok(_) => keys
-                .iter()
-                .zip(0u32..)
-                .map(|(&key, index)| Ordered { key, seq, index })
-                .collect(),
-            Err(_) => Vec::new(),
         };
         order.sort_unstable();
         let reach_m = points.iter().fold(0.0_f64, |reach, p| {
@@ -351,7 +315,6 @@ impl KeyframeCloud {
         });
         KeyframeCloud {
             points,
-            keys,
             order,
             reach_m,
         }
@@ -373,18 +336,12 @@ pub struct LocalMap {
     planes: Vec<[f64; 3]>,
     edge_index: KnnIndex,
     plane_index: KnnIndex,
-    /// The gathered edge and plane points of the last rebuild, kept for their capacity.
-    scratch: [Gathered; 2],
-    /// The last rebuild's edge and plane points in voxel order, if it gathered every
-    /// keyframe whole.
+    /// The gathered edge and plane points of the last rebuild of a cloud whose leaf does not
+    /// thin, kept for their capacity.
+    scratch: [Vec<Vector3<f64>>; 2],
+    /// The kept keyframes' edge and plane points in voxel order (`None` for a cloud whose
+    /// leaf does not thin).
     runs: [Option<VoxelRuns>; 2],
-}
-
-/// Points (and their voxel keys) gathered for one cloud of a rebuild.
-#[derive(Default)]
-struct Gathered {
-    points: Vec<Vector3<f64>>,
-    keys: Vec<[i64; 3]>,
 }
 
 impl LocalMap {
@@ -477,53 +434,39 @@ impl LocalMap {
         let max_d = self.params.max_distance_m;
         let max_d2 = max_d.powi(2);
         let keyframes = &self.keyframes;
-        // The points within `max_distance_m` of `center`, in keyframe order, with their keys,
-        // into `buf` (kept from the last rebuild: no allocation, regrowth or page faults).
-        let gather = |pick: fn(&MapKeyframe) -> &KeyframeCloud, buf: &mut Gathered| {
-            let Gathered { points: pts, keys } = buf;
-            pts.clear();
-            keys.clear();
+        // The points within `max_distance_m` of `center`, in keyframe order, into `buf` (kept
+        // from the last rebuild: no allocation, regrowth or page faults).
+        let gather = |pick: fn(&MapKeyframe) -> &KeyframeCloud, buf: &mut Vec<Vector3<f64>>| {
+            buf.clear();
             for k in keyframes {
-                // (`c.keys` is empty when the leaf does not thin: then so are `keys`)
                 let c = pick(k);
                 if c.wholly_within(&k.position, center, max_d) {
-                    pts.extend_from_slice(&c.points);
-                    keys.extend_from_slice(&c.keys);
-                    continue;
-                }
-                for (i, p) in c.points.iter().enumerate() {
-                    if (p - center).norm_squared() <= max_d2 {
-                        pts.push(*p);
-                        keys.extend(c.keys.get(i));
-                    }
+                    buf.extend_from_slice(&c.points);
+                } else {
+                    buf.extend(
+                        c.points
+                            .iter()
+                            .filter(|p| (*p - center).norm_squared() <= max_d2),
+                    );
                 }
             }
         };
         let build = |pick: fn(&MapKeyframe) -> &KeyframeCloud,
                      leaf_m: f64,
-                     buf: &mut Gathered,
+                     buf: &mut Vec<Vector3<f64>>,
                      runs: &mut Option<VoxelRuns>,
                      mut pts: Vec<[f64; 3]>| {
             pts.clear();
-            // The last rebuild's voxel order, updated, gives the downsample without sorting
-            // (the same points in the same order).
-            let ordered = downsamples(leaf_m)
-                && keyframes
-                    .iter()
-                    .all(|k| pick(k).order.len() == pick(k).points.len());
-            if ordered {
+            if downsamples(leaf_m) {
+                // The last rebuild's voxel order, updated, gives the downsample without
+                // sorting (the same points in the same order).
                 let next = VoxelRuns::update(runs.take(), keyframes, pick);
                 next.closest_to_centroids(keyframes, pick, center, max_d, &mut pts);
                 *runs = Some(next);
             } else {
-                *runs = None;
+                // a leaf that does not thin keeps every point within reach
                 gather(pick, buf);
-                let kept = if downsamples(leaf_m) && buf.keys.len() == buf.points.len() {
-                    voxel_downsample_keyed(&buf.points, &buf.keys, |p| *p)
-                } else {
-                    voxel_downsample(&buf.points, leaf_m, |p| *p)
-                };
-                pts.extend(kept.iter().map(|p| [p.x, p.y, p.z]));
+                pts.extend(buf.iter().map(|p| [p.x, p.y, p.z]));
             }
             let index = KnnIndex::new(&pts);
             (pts, index)
@@ -812,6 +755,35 @@ mod tests {
     /// A keyframe's pose and world-frame edges and planes.
     type Inserted = (Pose, Vec<Vector3<f64>>, Vec<Vector3<f64>>);
 
+    /// The keyframe `pose` with body-frame `edges` and `planes`, in the world.
+    fn in_world(pose: Pose, edges: &[Vector3<f64>], planes: &[Vector3<f64>]) -> Inserted {
+        let to_world = |v: &[Vector3<f64>]| -> Vec<Vector3<f64>> {
+            v.iter()
+                .map(|p| pose.transform_point(&(*p).into()).coords)
+                .collect()
+        };
+        (pose, to_world(edges), to_world(planes))
+    }
+
+    /// The reference map cloud: the points `pick` takes from `kept`, cropped to `max_d` of
+    /// `newest`, then a plain downsample.
+    fn crop_then_downsample(
+        kept: &[&Inserted],
+        pick: fn(&Inserted) -> &Vec<Vector3<f64>>,
+        newest: &Vector3<f64>,
+        max_d: f64,
+        leaf_m: f64,
+    ) -> Vec<[f64; 3]> {
+        let cropped: Vec<Vector3<f64>> = kept
+            .iter()
+            .flat_map(|k| pick(k).iter())
+            .filter(|p| (*p - newest).norm_squared() <= max_d.powi(2))
+            .copied()
+            .collect();
+        let down = crate::spatial::voxel_downsample(&cropped, leaf_m, |p| *p);
+        down.iter().map(|p| [p.x, p.y, p.z]).collect()
+    }
+
     /// The rebuilt clouds are exactly the crop-then-downsample of the kept keyframes' points
     /// (the per-keyframe keys and the whole-keyframe crop shortcut change nothing), with
     /// keyframes wholly inside the radius, straddling it (points on both sides, some within
@@ -846,12 +818,7 @@ mod tests {
                 planes.push(Vector3::new(0.0, f64::INFINITY, 0.0));
             }
             map.insert(&pose, &frame(edges.clone(), planes.clone()));
-            let to_world = |v: &Vec<Vector3<f64>>| -> Vec<Vector3<f64>> {
-                v.iter()
-                    .map(|p| pose.transform_point(&(*p).into()).coords)
-                    .collect()
-            };
-            inserted.push((pose, to_world(&edges), to_world(&planes)));
+            inserted.push(in_world(pose, &edges, &planes));
         }
         // the reference: the same keyframe selection, then a plain crop and downsample
         let newest = inserted[inserted.len() - 1].0.translation.vector;
@@ -862,14 +829,7 @@ mod tests {
         let kept = &kept[kept.len().saturating_sub(params.max_keyframes)..];
         assert_eq!(map.num_keyframes(), kept.len());
         let reference = |pick: fn(&Inserted) -> &Vec<Vector3<f64>>, leaf_m: f64| {
-            let cropped: Vec<Vector3<f64>> = kept
-                .iter()
-                .flat_map(|k| pick(k).iter())
-                .filter(|p| (*p - newest).norm_squared() <= params.max_distance_m.powi(2))
-                .copied()
-                .collect();
-            let down = voxel_downsample(&cropped, leaf_m, |p| *p);
-            down.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>()
+            crop_then_downsample(kept, pick, &newest, params.max_distance_m, leaf_m)
         };
         let (edges, planes) = map.points();
         let want_edges = reference(|k| &k.1, params.edge_leaf_m);
@@ -910,30 +870,19 @@ mod tests {
             };
             let (edges, planes) = (cloud(200), cloud(900));
             map.insert(&pose, &frame(edges.clone(), planes.clone()));
-            let to_world = |v: &Vec<Vector3<f64>>| -> Vec<Vector3<f64>> {
-                v.iter()
-                    .map(|p| pose.transform_point(&(*p).into()).coords)
-                    .collect()
-            };
             // the reference keyframe selection: at each insert, those within reach of the
             // newest, then the newest few
             let newest = pose.translation.vector;
-            kept.push((pose, to_world(&edges), to_world(&planes)));
+            kept.push(in_world(pose, &edges, &planes));
             kept.retain(|(p, _, _)| (p.translation.vector - newest).norm() <= 20.0);
             while kept.len() > params.max_keyframes {
                 kept.remove(0);
             }
             dropped_inside |= k > 10 && kept.len() < params.max_keyframes;
             assert_eq!(map.num_keyframes(), kept.len(), "keyframe {k}");
+            let kept_refs: Vec<&Inserted> = kept.iter().collect();
             let reference = |pick: fn(&Inserted) -> &Vec<Vector3<f64>>, leaf_m: f64| {
-                let all: Vec<Vector3<f64>> = kept
-                    .iter()
-                    .flat_map(|k| pick(k).iter())
-                    .filter(|p| (*p - newest).norm_squared() <= 20.0f64.powi(2))
-                    .copied()
-                    .collect();
-                let down = voxel_downsample(&all, leaf_m, |p| *p);
-                down.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>()
+                crop_then_downsample(&kept_refs, pick, &newest, params.max_distance_m, leaf_m)
             };
             let (edges, planes) = map.points();
             assert_eq!(
