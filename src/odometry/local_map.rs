@@ -120,9 +120,10 @@ struct MapKeyframe {
 /// their voxel order at the cloud's leaf size and their reach from the keyframe's position.
 #[derive(Clone, Debug)]
 struct KeyframeCloud {
+    /// The points, when the leaf does not downsample (a rebuild gathers them); else empty.
     points: Vec<Vector3<f64>>,
-    /// The points in voxel order at the cloud's leaf size (empty when the leaf does not
-    /// downsample).
+    /// The points in voxel order at the cloud's leaf size, when the leaf downsamples; else
+    /// empty.
     order: Vec<Ordered>,
     /// The largest distance of a point from the keyframe's position (m); infinite when a
     /// point is not finite, so such a cloud always takes the per-point crop.
@@ -134,15 +135,27 @@ struct KeyframeCloud {
 /// rounding cannot put any of its points outside (the per-point test would keep them all).
 const CROP_SLACK_REL: f64 = 1e-9;
 
-/// A point of a keyframe cloud in voxel order: its voxel key, then its keyframe's `seq` and
-/// its index there. Sorting a rebuild's gathered points (keyframes in order, each in index
-/// order) by voxel key and gathering position gives the same order, which is what the
-/// downsample visits (`spatial::voxel_downsample`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+/// A point of a keyframe cloud in voxel order: its voxel key, its keyframe's `seq` and the
+/// point itself. Ordered by key, then `seq`, then (equal ranks, within one keyframe) by index
+/// in the cloud: sorting a rebuild's gathered points (keyframes in order, each in index order)
+/// by voxel key and gathering position gives the same order, which is what the downsample
+/// visits (`spatial::voxel_downsample`).
+///
+/// The point is carried rather than looked up by index: a rebuild visits the entries in key
+/// order, which jumps between the keyframes' clouds, and the lookups missed the cache (a
+/// third of the rebuild's time on the hall, `perf record`).
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Ordered {
     key: [i64; 3],
     seq: u64,
-    index: usize,
+    point: Vector3<f64>,
+}
+
+impl Ordered {
+    /// The sort rank: entries of different keyframes never tie.
+    fn rank(&self) -> ([i64; 3], u64) {
+        (self.key, self.seq)
+    }
 }
 
 /// The points of one cloud of every kept keyframe in voxel order (before the crop): the next
@@ -180,7 +193,7 @@ impl VoxelRuns {
                 let newest = &pick(newest).order;
                 // Entries of keyframes that left are skipped where the points are looked up
                 // (`closest_to_centroids`), so they may stay a while: dropped once they are a
-                // third of the entries. The new keyframe's points are merged in by binary
+                // third of the entries. The new keyframe's points are merged in by galloping
                 // search and block copies.
                 let live: usize = keyframes.iter().map(|k| pick(k).order.len()).sum();
                 let stale = (prev.entries.len() + newest.len()).saturating_sub(live);
@@ -201,7 +214,8 @@ impl VoxelRuns {
                     .iter()
                     .flat_map(|k| pick(k).order.iter().copied())
                     .collect();
-                entries.sort_unstable();
+                // stable: a keyframe's entries of one voxel stay in index order
+                entries.sort_by_key(Ordered::rank);
                 VoxelRuns {
                     seqs,
                     entries,
@@ -225,8 +239,9 @@ impl VoxelRuns {
         out: &mut Vec<[f64; 3]>,
     ) {
         let first = self.seqs.first().copied().unwrap_or(0);
-        // each gathered keyframe's cloud by `seq - first`, and whether it is taken whole
-        let mut clouds: Vec<Option<(&KeyframeCloud, bool)>> =
+        // whether each gathered keyframe's cloud (by `seq - first`) is taken whole; `None`
+        // for keyframes that left
+        let mut clouds: Vec<Option<bool>> =
             vec![None; self.seqs.last().map_or(0, |&s| s - first + 1) as usize];
         for k in keyframes {
             if let Some(slot) = k
@@ -234,15 +249,14 @@ impl VoxelRuns {
                 .checked_sub(first)
                 .and_then(|d| clouds.get_mut(d as usize))
             {
-                let c = pick(k);
-                *slot = Some((c, c.wholly_within(&k.position, center, max_d)));
+                *slot = Some(pick(k).wholly_within(&k.position, center, max_d));
             }
         }
         let max_d2 = max_d.powi(2);
         let point = |e: &Ordered| {
-            let (cloud, whole) = clouds.get(e.seq.checked_sub(first)? as usize)?.as_ref()?;
-            let p = cloud.points.get(e.index)?;
-            (*whole || (p - center).norm_squared() <= max_d2).then_some(p)
+            let whole = (*clouds.get(e.seq.checked_sub(first)? as usize)?)?;
+            let p = e.point;
+            (whole || (p - center).norm_squared() <= max_d2).then_some(p)
         };
         for run in self.entries.chunk_by(|a, b| a.key == b.key) {
             let mut sum = Vector3::zeros();
@@ -269,19 +283,40 @@ impl VoxelRuns {
     }
 }
 
-/// `a` (sorted) and `b` (sorted, short) merged into `out`: each entry of `b` placed by binary
-/// search, the runs of `a` between them copied whole. No entry of `a` equals one of `b`.
+/// `a` (sorted) and `b` (sorted, short) merged into `out`: each entry of `b` placed by a
+/// galloping search from where the one before it went, the runs of `a` between them copied
+/// whole. No entry of `a` equals one of `b`.
+///
+/// Galloping, not a binary search over the rest of `a`: the entries of `b` are spread over
+/// `a` (a keyframe's points across the map), so each lands a few dozen entries past the last,
+/// and a search that starts at the far end of a few MB missed the cache at every probe (a
+/// tenth of a hall run's CPU time, `perf record`).
 fn merge_into_runs(out: &mut Vec<Ordered>, a: &[Ordered], b: &[Ordered]) {
     out.reserve(a.len() + b.len());
     let mut rest = a;
     for y in b {
-        let at = rest.partition_point(|x| x < y);
+        let at = gallop(rest, y);
         let (before, after) = rest.split_at(at);
         out.extend_from_slice(before);
         out.push(*y);
         rest = after;
     }
     out.extend_from_slice(rest);
+}
+
+/// The number of entries of `sorted` below `y` (`partition_point(|x| x < y)`), found by
+/// doubling a bound from the front, then a binary search between the last two bounds: the
+/// probes stay near the front, where the answer usually is.
+fn gallop(sorted: &[Ordered], y: &Ordered) -> usize {
+    let mut bound = 1;
+    let below = |x: &Ordered| x.rank() < y.rank();
+    while sorted.get(bound - 1).is_some_and(below) {
+        bound *= 2;
+    }
+    // every entry before `bound / 2` is below `y`; the answer is at most `bound - 1`
+    let lo = bound / 2;
+    let hi = bound.min(sorted.len());
+    lo + sorted.get(lo..hi).map_or(0, |s| s.partition_point(below))
 }
 
 impl KeyframeCloud {
@@ -291,20 +326,6 @@ impl KeyframeCloud {
         leaf_m: f64,
         seq: u64,
     ) -> KeyframeCloud {
-        let mut order: Vec<Ordered> = if downsamples(leaf_m) {
-            points
-                .iter()
-                .enumerate()
-                .map(|(index, p)| Ordered {
-                    key: voxel_key(p, leaf_m),
-                    seq,
-                    index,
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
-        order.sort_unstable();
         let reach_m = points.iter().fold(0.0_f64, |reach, p| {
             let d = (p - position).norm();
             if d.is_finite() {
@@ -313,8 +334,25 @@ impl KeyframeCloud {
                 f64::INFINITY
             }
         });
+        if !downsamples(leaf_m) {
+            return KeyframeCloud {
+                points,
+                order: Vec::new(),
+                reach_m,
+            };
+        }
+        let mut order: Vec<Ordered> = points
+            .iter()
+            .map(|p| Ordered {
+                key: voxel_key(p, leaf_m),
+                seq,
+                point: *p,
+            })
+            .collect();
+        // stable: the points of one voxel stay in index order
+        order.sort_by_key(Ordered::rank);
         KeyframeCloud {
-            points,
+            points: Vec::new(),
             order,
             reach_m,
         }
