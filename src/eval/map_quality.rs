@@ -76,50 +76,61 @@ struct Buckets {
 const REACH: i64 = 2;
 
 impl Buckets {
-    fn new(points: &[Vector3<f64>], radius_m: f64) -> Buckets {
+    fn new<P: Copy + Into<Vector3<f64>> + Sync>(points: &[P], radius_m: f64) -> Buckets {
         let cell_m = radius_m / REACH as f64;
-        let keys: Vec<[i64; 3]> = points.par_iter().map(|p| voxel_key(p, cell_m)).collect();
+        let keys: Vec<[i64; 3]> = points
+            .par_iter()
+            .map(|&p| voxel_key(&p.into(), cell_m))
+            .collect();
         // Grouped by sorting one packed u64 per point (cell, then index: the order a sort of
         // (key, index) pairs gives, at a quarter of the bytes); keys that do not pack sort the
-        // pairs themselves. `runs`: each cell's key and point count, in that order.
-        let (order, runs): (Vec<usize>, Vec<([i64; 3], usize)>) = match VoxelOrder::new(&keys) {
+        // pairs themselves. Each cell's points are then copied out in one pass (the points are
+        // read in cell order, which jumps around the map: once, not once per axis).
+        let mut buckets = Buckets {
+            cell_m,
+            xs: Vec::with_capacity(points.len()),
+            ys: Vec::with_capacity(points.len()),
+            zs: Vec::with_capacity(points.len()),
+            cells: FxHashMap::default(),
+        };
+        match VoxelOrder::new(&keys) {
             Some(order) => {
-                let mut by_cell = Vec::with_capacity(keys.len());
-                let mut runs = Vec::new();
-                for cell in order.cells() {
-                    let start = by_cell.len();
-                    by_cell.extend(cell.iter().map(|e| order.index(*e)));
-                    if let Some(k) = by_cell.get(start).and_then(|&i| keys.get(i)) {
-                        runs.push((*k, cell.len()));
+                buckets.cells.reserve(order.cells().count());
+                for run in order.cells() {
+                    if let Some(key) = run.first().and_then(|&e| keys.get(order.index(e))) {
+                        buckets.push_cell(*key, points, run.iter().map(|&e| order.index(e)));
                     }
                 }
-                (by_cell, runs)
             }
             None => {
                 let mut keyed: Vec<([i64; 3], usize)> = keys.iter().copied().zip(0..).collect();
                 // (key, index) pairs are distinct: any sort, parallel too, gives the one order
                 keyed.par_sort_unstable();
-                let runs = keyed
-                    .chunk_by(|a, b| a.0 == b.0)
-                    .filter_map(|r| Some((r.first()?.0, r.len())))
-                    .collect();
-                (keyed.into_iter().map(|(_, i)| i).collect(), runs)
+                for run in keyed.chunk_by(|a, b| a.0 == b.0) {
+                    if let Some(&(key, _)) = run.first() {
+                        buckets.push_cell(key, points, run.iter().map(|&(_, i)| i));
+                    }
+                }
             }
-        };
-        let mut cells = FxHashMap::with_capacity_and_hasher(runs.len(), rustc_hash::FxBuildHasher);
-        let mut start = 0;
-        for (k, len) in runs {
-            cells.insert(k, (start, start + len));
-            start += len;
         }
-        let sorted: Vec<&Vector3<f64>> = order.iter().filter_map(|&i| points.get(i)).collect();
-        Buckets {
-            cell_m,
-            xs: sorted.iter().map(|p| p.x).collect(),
-            ys: sorted.iter().map(|p| p.y).collect(),
-            zs: sorted.iter().map(|p| p.z).collect(),
-            cells,
+        buckets
+    }
+
+    /// Appends the cell `key` with its member points (indices into `points`).
+    fn push_cell<P: Copy + Into<Vector3<f64>>>(
+        &mut self,
+        key: [i64; 3],
+        points: &[P],
+        members: impl Iterator<Item = usize>,
+    ) {
+        let start = self.xs.len();
+        for p in members.filter_map(|i| points.get(i)) {
+            let p: Vector3<f64> = (*p).into();
+            self.xs.push(p.x);
+            self.ys.push(p.y);
+            self.zs.push(p.z);
         }
+        self.cells.insert(key, (start, self.xs.len()));
     }
 
     /// The cells of the block around `key`: lower corner and point range.
@@ -305,7 +316,10 @@ fn point_stats(sums: &Sums, prm: &MapQualityParams) -> Option<(f64, f64, bool)> 
 const CHUNK: usize = 1024;
 
 /// MME, MPV and the wall residual of a point cloud.
-pub fn map_quality(points: &[Vector3<f64>], prm: &MapQualityParams) -> Result<MapQuality> {
+pub fn map_quality<P: Copy + Into<Vector3<f64>> + Sync>(
+    points: &[P],
+    prm: &MapQualityParams,
+) -> Result<MapQuality> {
     let mut q = MapQuality {
         points: points.len(),
         ..MapQuality::default()
@@ -318,10 +332,13 @@ pub fn map_quality(points: &[Vector3<f64>], prm: &MapQualityParams) -> Result<Ma
     let r2 = prm.radius_m * prm.radius_m;
     let stride = points.len().div_ceil(prm.max_points.max(1));
     // The evaluated points (an even stride over the map), in cell order.
-    let mut picked: Vec<([i64; 3], &Vector3<f64>)> = points
+    let mut picked: Vec<([i64; 3], Vector3<f64>)> = points
         .iter()
         .step_by(stride.max(1))
-        .map(|p| (voxel_key(p, buckets.cell_m), p))
+        .map(|&p| {
+            let p = p.into();
+            (voxel_key(&p, buckets.cell_m), p)
+        })
         .collect();
     // stable: equal keys keep the stride order
     picked.par_sort_by_key(|&(k, _)| k);
@@ -337,7 +354,7 @@ pub fn map_quality(points: &[Vector3<f64>], prm: &MapQualityParams) -> Result<Ma
                         buckets.block(k, &mut block);
                         block_key = Some(k);
                     }
-                    point_stats(&Sums::of(&buckets, &block, p, r2), prm)
+                    point_stats(&Sums::of(&buckets, &block, &p, r2), prm)
                 })
                 .collect::<Vec<_>>()
         })

@@ -48,15 +48,10 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
         }
     }
     let cloud = output.map.render(None)?;
-    let positions: Vec<nalgebra::Vector3<f64>> = cloud
-        .positions
-        .iter()
-        .map(|p| nalgebra::Vector3::new(p[0], p[1], p[2]))
-        .collect();
     // The map files are written (one thread) while its quality is measured (the others).
     let (maps, quality) = rayon::join(
         || write_map(dir, "map", &cloud),
-        || crate::eval::map_quality::map_quality(&positions, &ctx.config.map_quality),
+        || crate::eval::map_quality::map_quality(&cloud.positions, &ctx.config.map_quality),
     );
     written.extend(maps?);
     let quality = quality?;
