@@ -947,6 +947,42 @@ mod tests {
         );
     }
 
+    /// The galloping merge gives the sorted union: runs of equal keys across the two inputs,
+    /// `b` entries before, between and after all of `a`, clusters and long gaps (the doubling
+    /// overshooting the end), and an empty side.
+    #[test]
+    fn galloping_merge_is_the_sorted_union() {
+        let entry = |k: i64, seq: u64| Ordered {
+            key: [k / 7, k % 7, 0],
+            seq,
+            point: Vector3::new(k as f64, seq as f64, 0.0),
+        };
+        let mut u = crate::spatial::uniform(0x9e37_79b9_7f4a_7c15);
+        let mut keys = |n: usize, span: f64| -> Vec<i64> {
+            let mut k: Vec<i64> = (0..n).map(|_| ((u() + 0.5) * span) as i64).collect();
+            k.sort_unstable();
+            k
+        };
+        let cases = [(0, 5), (5, 0), (1000, 3), (1000, 40), (3, 1000), (200, 200)];
+        for (case, &(na, nb)) in cases.iter().enumerate() {
+            let a: Vec<Ordered> = keys(na, 300.0).into_iter().map(|k| entry(k, 1)).collect();
+            let mut b: Vec<Ordered> = keys(nb, 300.0).into_iter().map(|k| entry(k, 2)).collect();
+            if case == 2 {
+                // before the first and after the last entry of `a`
+                b = vec![entry(-5, 2), entry(150, 2), entry(10_000, 2)];
+            }
+            let mut out = Vec::new();
+            merge_into_runs(&mut out, &a, &b);
+            let mut reference: Vec<Ordered> = a.iter().chain(&b).copied().collect();
+            reference.sort_by_key(Ordered::rank);
+            assert_eq!(out, reference, "case {case}");
+            for y in &b {
+                let below = a.iter().filter(|x| x.rank() < y.rank()).count();
+                assert_eq!(gallop(&a, y), below, "case {case}");
+            }
+        }
+    }
+
     /// A map built by `with_keyframe` (the keyframes shared, a spare map's buffers reused) is
     /// the map `insert` gives, and the map it came from is left as it was.
     #[test]
