@@ -68,8 +68,12 @@ struct Buckets {
     xs: Vec<f64>,
     ys: Vec<f64>,
     zs: Vec<f64>,
-    /// Each cell's range in the coordinate arrays.
-    cells: FxHashMap<[i64; 3], (usize, usize)>,
+    /// The non-empty cells in key order (x, then y, then z): each one's z key and the end of
+    /// its points in the coordinate arrays (they start where the cell before ends).
+    cells: Vec<(i64, usize)>,
+    /// Each column of cells (an x and y key): its range in `cells`. A block is 25 columns, each
+    /// a short run of z keys: 25 lookups where a lookup per cell took 125.
+    columns: FxHashMap<[i64; 2], (usize, usize)>,
 }
 
 /// Cells on each side of the query's cell that a radius query visits.
@@ -91,11 +95,12 @@ impl Buckets {
             xs: Vec::with_capacity(points.len()),
             ys: Vec::with_capacity(points.len()),
             zs: Vec::with_capacity(points.len()),
-            cells: FxHashMap::default(),
+            cells: Vec::new(),
+            columns: FxHashMap::default(),
         };
         match VoxelOrder::new(&keys) {
             Some(order) => {
-                buckets.cells.reserve(order.cells().count());
+                buckets.cells.reserve_exact(order.cells().count());
                 for run in order.cells() {
                     if let Some(key) = run.first().and_then(|&e| keys.get(order.index(e))) {
                         buckets.push_cell(*key, points, run.iter().map(|&e| order.index(e)));
@@ -116,41 +121,54 @@ impl Buckets {
         buckets
     }
 
-    /// Appends the cell `key` with its member points (indices into `points`).
+    /// Appends the cell `key` (after every cell before it in key order) with its member points
+    /// (indices into `points`).
     fn push_cell<P: Copy + Into<Vector3<f64>>>(
         &mut self,
         key: [i64; 3],
         points: &[P],
         members: impl Iterator<Item = usize>,
     ) {
-        let start = self.xs.len();
         for p in members.filter_map(|i| points.get(i)) {
             let p: Vector3<f64> = (*p).into();
             self.xs.push(p.x);
             self.ys.push(p.y);
             self.zs.push(p.z);
         }
-        self.cells.insert(key, (start, self.xs.len()));
+        let at = self.cells.len();
+        self.cells.push((key[2], self.xs.len()));
+        // the cells of a column are consecutive in key order
+        self.columns.entry([key[0], key[1]]).or_insert((at, at)).1 = at + 1;
     }
 
-    /// The cells of the block around `key`: lower corner and point range.
+    /// The cells of the block around `key`: lower corner and point range, in key order.
     fn block(&self, key: [i64; 3], out: &mut Vec<BlockCell>) {
         out.clear();
-        for dx in -REACH..=REACH {
-            for dy in -REACH..=REACH {
-                for dz in -REACH..=REACH {
-                    // saturating: a far-off (or corrupt) point's key may be at the i64 limit
-                    let k = [
-                        key[0].saturating_add(dx),
-                        key[1].saturating_add(dy),
-                        key[2].saturating_add(dz),
-                    ];
-                    if let Some(&range) = self.cells.get(&k) {
-                        out.push(BlockCell {
-                            lo: k.map(|c| c as f64 * self.cell_m),
-                            range,
-                        });
+        // saturating: a far-off (or corrupt) point's key may be at the i64 limit
+        let reach = |k: i64| k.saturating_sub(REACH)..=k.saturating_add(REACH);
+        let (z_lo, z_hi) = (key[2].saturating_sub(REACH), key[2].saturating_add(REACH));
+        for x in reach(key[0]) {
+            for y in reach(key[1]) {
+                let Some(&(first, last)) = self.columns.get(&[x, y]) else {
+                    continue;
+                };
+                let Some(column) = self.cells.get(first..last) else {
+                    continue;
+                };
+                let from = column.partition_point(|&(z, _)| z < z_lo);
+                for (i, &(z, end)) in column.iter().enumerate().skip(from) {
+                    if z > z_hi {
+                        break;
                     }
+                    let at = first + i;
+                    let start = match at.checked_sub(1) {
+                        Some(before) => self.cells.get(before).map_or(0, |c| c.1),
+                        None => 0,
+                    };
+                    out.push(BlockCell {
+                        lo: [x, y, z].map(|c| c as f64 * self.cell_m),
+                        range: (start, end),
+                    });
                 }
             }
         }
@@ -523,20 +541,34 @@ mod tests {
                 .map(|i| Vector3::new(b.xs[i], b.ys[i], b.zs[i]))
                 .collect();
             assert_eq!(got, want, "{name}");
+            // the cells in key order, each with its points' end, found through its column
             let mut start = 0;
-            for run in keyed.chunk_by(|a, c| a.0 == c.0) {
-                assert_eq!(
-                    b.cells.get(&run[0].0),
-                    Some(&(start, start + run.len())),
-                    "{name}"
-                );
-                start += run.len();
+            let runs: Vec<([i64; 3], (usize, usize))> = keyed
+                .chunk_by(|a, c| a.0 == c.0)
+                .map(|run| {
+                    let range = (start, start + run.len());
+                    start += run.len();
+                    (run[0].0, range)
+                })
+                .collect();
+            assert_eq!(b.cells.len(), runs.len(), "{name}");
+            for (i, (key, (_, end))) in runs.iter().enumerate() {
+                assert_eq!(b.cells[i], (key[2], *end), "{name}");
+                let (first, last) = b.columns[&[key[0], key[1]]];
+                assert!((first..last).contains(&i), "{name}");
             }
-            assert_eq!(
-                b.cells.len(),
-                keyed.chunk_by(|a, c| a.0 == c.0).count(),
-                "{name}"
-            );
+            // a block: the existing cells of the 5 x 5 x 5 around a key, in key order
+            let mut block = Vec::new();
+            for (key, _) in runs.iter().step_by(7) {
+                b.block(*key, &mut block);
+                let want: Vec<(usize, usize)> = runs
+                    .iter()
+                    .filter(|(k, _)| (0..3).all(|a| (k[a] - key[a]).abs() <= REACH))
+                    .map(|&(_, range)| range)
+                    .collect();
+                let got: Vec<(usize, usize)> = block.iter().map(|c| c.range).collect();
+                assert_eq!(got, want, "{name}");
+            }
         }
     }
 
