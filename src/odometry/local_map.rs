@@ -304,9 +304,9 @@ fn merge_into_runs(out: &mut Vec<Ordered>, a: &[Ordered], b: &[Ordered]) {
     out.extend_from_slice(rest);
 }
 
-/// The number of entries of `sorted` below `y` (`partition_point(|x| x < y)`), found by
-/// doubling a bound from the front, then a binary search between the last two bounds: the
-/// probes stay near the front, where the answer usually is.
+/// The number of entries of `sorted` ranked below `y` (a `partition_point` by
+/// [`Ordered::rank`]), found by doubling a bound from the front, then a binary search between
+/// the last two bounds: the probes stay near the front, where the answer usually is.
 fn gallop(sorted: &[Ordered], y: &Ordered) -> usize {
     let mut bound = 1;
     let below = |x: &Ordered| x.rank() < y.rank();
