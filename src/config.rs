@@ -129,6 +129,22 @@ impl Config {
                 self.deskew.state_lag_sweeps
             )));
         }
+        let kf = &self.keyframes;
+        if kf.constrained_translation_m.is_nan()
+            || kf.constrained_translation_m < kf.min_translation_m
+        {
+            return Err(Error::Config(format!(
+                "keyframes.constrained_translation_m = {} must be at least \
+                 keyframes.min_translation_m = {}",
+                kf.constrained_translation_m, kf.min_translation_m
+            )));
+        }
+        if !(kf.constrained_min_eigenvalue.is_finite() && kf.constrained_min_eigenvalue >= 0.0) {
+            return Err(Error::Config(format!(
+                "keyframes.constrained_min_eigenvalue = {} must be zero or positive",
+                kf.constrained_min_eigenvalue
+            )));
+        }
         if self.window.size < 2 {
             return Err(Error::Config(format!(
                 "window.size = {} must be at least 2 keyframes",
@@ -157,6 +173,18 @@ mod tests {
         c.deskew.state_lag_sweeps += 1;
         let err = c.validate().unwrap_err().to_string();
         assert!(err.contains("deskew.state_lag_sweeps"), "{err}");
+    }
+
+    #[test]
+    fn a_constrained_keyframe_spacing_below_the_minimum_is_rejected_by_name() {
+        let mut c = Config::default();
+        c.keyframes.constrained_translation_m = c.keyframes.min_translation_m;
+        assert!(c.validate().is_ok());
+        c.keyframes.constrained_translation_m = 0.5 * c.keyframes.min_translation_m;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains("keyframes.constrained_translation_m"), "{err}");
+        c.keyframes.constrained_translation_m = f64::NAN;
+        assert!(c.validate().is_err());
     }
 
     #[test]

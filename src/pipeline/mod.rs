@@ -462,7 +462,7 @@ impl<'a> Pipeline<'a> {
         }
         let keyframe = self
             .keyframes
-            .offer(sweep.end, &est.world_from_body)
+            .offer(sweep.end, &est.world_from_body, est.min_eigenvalue)
             .is_some();
         let mut window = None;
         if keyframe {
