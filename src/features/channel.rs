@@ -69,9 +69,9 @@ pub(crate) struct PointEval {
     pub bend: f64,
     /// Edge label (line or break), if any.
     pub label: Option<FeatureLabel>,
-    /// Plane score (smaller = flatter) if the point is a plane. Along a spinning ring it is
-    /// only computed where the per-sector cap ranks the planes (see [`rank_planes`]): in a
-    /// sector within its cap every plane is kept and the score is 0.
+    /// Plane score (smaller = flatter) if the point is a plane: along a channel the centred
+    /// window's spread ratio ([`Window::spread_ratio`]), in 3D (solid-state) `l3 / l2` of the
+    /// block. Only a sector with more planes than its cap ranks them.
     pub plane_score: Option<f64>,
     /// Neighbours used on each side (adapted to the point spacing).
     pub half: usize,
@@ -185,6 +185,22 @@ impl Window {
         })
     }
 
+    /// `(l2 + l3) / l1`, the mean squared distance of the run from its line relative to its
+    /// spread along it (how a plane candidate along a channel is ranked: the flatter, the
+    /// smaller), without the eigenvalues: `l1` is estimated from the chord direction `d` by
+    /// `|S d|^2 / d^T S d`, which lies between the chord's Rayleigh quotient and `l1` and, with
+    /// the chord `e` radians off the principal direction, is within `l2 e^2` of `l1`, far below
+    /// `l2` on a straight run. Infinite for a run without spread.
+    fn spread_ratio(&self) -> f64 {
+        let v = self.scatter * self.dir;
+        let r = self.dir.dot(&v);
+        if r.is_nan() || r <= 0.0 {
+            return f64::INFINITY;
+        }
+        let l1 = v.norm_squared() / r;
+        (self.scatter.trace() - l1).max(0.0) / l1
+    }
+
     /// `fit()` would be straight within `ratio` plus `dev_m` ([`Fit::is_straight`]): decided
     /// without the eigenvalues when the run is clearly straight. The Rayleigh quotient `r` of
     /// the chord direction bounds `l1` from below, so `l2 <= trace - l1 <= trace - r`; a `true`
@@ -236,7 +252,6 @@ pub(crate) fn analyze(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<PointEval> 
         scatter_test(pts, &seg, &prefix, cfg, i, &mut ev);
     }
     suppress_non_max_lines(&mut ev);
-    rank_planes(&seg, &prefix, cfg, &mut ev);
     ev
 }
 
@@ -444,8 +459,8 @@ fn scatter_test(
     let Some(e) = ev.get_mut(i) else { return };
     // A point that is not a break needs its eigenvalues only if it may be a line edge: a
     // solid-state run's planes are decided in 3D (`features::Neighbourhood`), and a spinning
-    // ring's clearly straight window is a plane whose score only a full sector asks for
-    // ([`rank_planes`]). That skips the eigenvalues for most points.
+    // ring's clearly straight window is a plane, scored without eigenvalues. That skips the
+    // eigenvalues for most points.
     if e.label.is_none() {
         let along_channel = cfg.planes_along_channel();
         // (a plane window is then straight within the looser line-edge bound too, so it
@@ -460,7 +475,7 @@ fn scatter_test(
             e.grazing = is_grazing(pts, i, &window.dir, cfg);
             e.usable = !e.grazing && !e.occluded;
             if plane && e.usable {
-                e.plane_score = Some(UNRANKED);
+                e.plane_score = Some(window.spread_ratio());
             }
             return;
         }
@@ -485,46 +500,8 @@ fn scatter_test(
             e.spread_m = arm_spacing(pts, (left.0, right.1)) / 12f64.sqrt();
         }
     } else if fit.is_straight(cfg.plane_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m) {
-        e.plane_score = Some(e.bend);
+        e.plane_score = Some(window.spread_ratio());
     }
-}
-
-/// The plane score of a plane found without its eigenvalues ([`scatter_test`]), until a full
-/// sector needs the real one ([`rank_planes`]).
-const UNRANKED: f64 = -1.0;
-
-/// Gives the planes found without eigenvalues their score (`l2 / l1` of the centred window,
-/// as [`scatter_test`] computes it) in the sectors where [`select`] ranks planes, those with
-/// more plane candidates than `max_planes_per_sector`; elsewhere every plane is kept whatever
-/// its score, and the unranked ones get 0.
-fn rank_planes(seg: &[usize], prefix: &Prefix, cfg: &ChannelConfig, ev: &mut [PointEval]) {
-    if !cfg.planes_along_channel() {
-        return; // solid-state: planes are decided (and scored) in 3D
-    }
-    for (lo, hi) in cfg.sector_ranges(ev.len()) {
-        let Some(sector) = ev.get_mut(lo..hi) else {
-            continue;
-        };
-        let full = sector.iter().filter(|e| e.is_plane()).count() > cfg.max_planes_per_sector;
-        for (j, e) in sector.iter_mut().enumerate() {
-            if e.plane_score != Some(UNRANKED) {
-                continue;
-            }
-            e.plane_score = Some(if full {
-                window_bend(seg, prefix, lo + j, e.half).unwrap_or(0.0)
-            } else {
-                0.0
-            });
-        }
-    }
-}
-
-/// `l2 / l1` of the centred window of point `i` with `half` neighbours per side.
-fn window_bend(seg: &[usize], prefix: &Prefix, i: usize, half: usize) -> Option<f64> {
-    let left = arm_range(seg, i, half, true)?;
-    let right = arm_range(seg, i, half, false)?;
-    let fit = prefix.line_fit(left.0, right.1)?;
-    Some(fit.l2 / fit.l1)
 }
 
 /// The corner a line edge marks, between the samples: the point nearest to both arms' lines
@@ -739,4 +716,63 @@ fn keep_best<T: Copy>(
     scratch.extend_from_slice(v);
     let (_, &mut last, _) = scratch.select_nth_unstable_by(cap - 1, &cmp);
     v.retain(|x| cmp(x, &last) != std::cmp::Ordering::Greater);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points along a 0.8 m run in direction `dir`, offset perpendicular to it by a
+    /// deterministic zig-zag of amplitude `dev_m` in two directions.
+    fn run(dir: Vector3<f64>, dev_m: f64) -> Vec<ChannelPt> {
+        let dir = dir.normalize();
+        let u = dir
+            .cross(&Vector3::z())
+            .try_normalize(1e-9)
+            .unwrap_or(Vector3::x());
+        let w = dir.cross(&u);
+        (0..41)
+            .map(|i| {
+                let s = i as f64 * 0.02 - 0.4;
+                let a = ((i * 7919) % 13) as f64 / 6.0 - 1.0;
+                let b = ((i * 104_729) % 11) as f64 / 5.0 - 1.0;
+                let p = Vector3::new(3.0, -2.0, 0.5) + dir * s + (u * a + w * 0.5 * b) * dev_m;
+                ChannelPt {
+                    p,
+                    range: p.norm(),
+                    src: i,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn spread_ratio_is_the_eigenvalue_ratio_of_a_straight_run_and_ranks_by_flatness() {
+        let mut previous = 0.0;
+        for dev_m in [0.001, 0.005, 0.01, 0.02] {
+            let pts = run(Vector3::new(1.0, 0.3, -0.1), dev_m);
+            let prefix = Prefix::new(&pts);
+            let window = prefix.window(0, pts.len() - 1).unwrap();
+            let [l1, l2, l3] = sym3_eigenvalues(&window.scatter);
+            let exact = (l2 + l3) / l1;
+            let score = window.spread_ratio();
+            // from the chord: within a part in a thousand of the eigenvalues' ratio
+            assert!(
+                (score - exact).abs() <= 1e-3 * exact,
+                "dev {dev_m}: {score} against {exact}"
+            );
+            assert!(
+                score > previous,
+                "dev {dev_m}: {score} not above {previous}"
+            );
+            previous = score;
+        }
+        let single = Prefix::new(&[]);
+        assert!(single.window(0, 0).is_none());
+        let flat = Window {
+            scatter: Matrix3::zeros(),
+            dir: Vector3::x(),
+        };
+        assert_eq!(flat.spread_ratio(), f64::INFINITY);
+    }
 }
