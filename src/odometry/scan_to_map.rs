@@ -76,7 +76,9 @@ pub struct ScanToMapParams {
     /// Weight of edge residuals relative to plane residuals.
     pub edge_weight: f64,
     /// A point's correspondence is searched again only after it moved more than this since
-    /// its last search (m); 0 searches every iteration.
+    /// its last search (m); 0 searches every iteration. A tenth of the map's plane leaf: the
+    /// neighbours' plane still holds there, and fewer re-searches mean fewer correspondences
+    /// flipping between iterations (docs/benchmarks.md, twenty-third session).
     pub reuse_distance_m: f64,
     /// Points per parallel chunk (fixed, so results do not depend on the thread count).
     pub chunk_size: usize,
@@ -113,7 +115,7 @@ impl Default for ScanToMapParams {
             gate_sigmas: 3.0,
             gate_min_m: 0.01,
             edge_weight: 1.0,
-            reuse_distance_m: 0.02,
+            reuse_distance_m: 0.1,
             chunk_size: 512,
             max_planes: 3000,
             plane_budget_leaf_m: 0.5,
