@@ -66,11 +66,52 @@ impl Moments {
 /// Voxel moments of one sweep (see the module docs).
 pub(crate) struct MomentGrid {
     cell_m: f64,
-    bands: Vec<FxHashMap<[i32; 3], Moments>>,
+    bands: Vec<Cells>,
 }
 
-/// The cells of one band.
-type Cells = FxHashMap<[i32; 3], Moments>;
+/// The cells of one band: their moments in the order the cells were first seen, and where each
+/// cell's are. Successive points of a line mostly fall in the cell of the point before, which
+/// is then added to without a hash lookup ([`MomentGrid::new`]).
+#[derive(Default)]
+struct Cells {
+    index: FxHashMap<[i32; 3], u32>,
+    moments: Vec<Moments>,
+}
+
+impl Cells {
+    fn clear(&mut self) {
+        self.index.clear();
+        self.moments.clear();
+    }
+
+    fn len(&self) -> usize {
+        self.moments.len()
+    }
+
+    fn shrink_to(&mut self, n: usize) {
+        self.index.shrink_to(n);
+        self.moments.shrink_to(n);
+    }
+
+    fn capacity(&self) -> usize {
+        self.index.capacity()
+    }
+
+    /// The slot of `key`'s moments, new (empty) if the cell was not seen yet; `None` only past
+    /// `u32::MAX` cells.
+    fn slot(&mut self, key: [i32; 3]) -> Option<usize> {
+        let next = u32::try_from(self.moments.len()).ok()?;
+        let slot = *self.index.entry(key).or_insert(next);
+        if slot == next {
+            self.moments.push(Moments::default());
+        }
+        Some(slot as usize)
+    }
+
+    fn get(&self, key: &[i32; 3]) -> Option<&Moments> {
+        self.moments.get(*self.index.get(key)? as usize)
+    }
+}
 
 std::thread_local! {
     /// The band tables of the last grid dropped on this thread, emptied: the next sweep's grid
@@ -135,12 +176,23 @@ impl MomentGrid {
             cell_m: cell_m.max(1e-3),
             bands: take_spare_bands(),
         };
+        // the cell the last point went to: (band, key, slot)
+        let mut last: Option<(usize, [i32; 3], usize)> = None;
         for (p, range) in points {
             let band = band_of(range);
             let key = grid.key(p, band);
-            if let Some(cells) = grid.bands.get_mut(band) {
-                cells.entry(key).or_default().add_point(p);
+            let Some(cells) = grid.bands.get_mut(band) else {
+                continue;
+            };
+            let slot = match last {
+                Some((b, k, slot)) if b == band && k == key => Some(slot),
+                _ => cells.slot(key),
+            };
+            let Some(slot) = slot else { continue };
+            if let Some(m) = cells.moments.get_mut(slot) {
+                m.add_point(p);
             }
+            last = Some((band, key, slot));
         }
         grid
     }
@@ -260,6 +312,34 @@ mod tests {
         let far = Vector3::new(5.0, 0.05, 0.6);
         let [_, f2, f3] = g.corner_eigenvalues(&far, far.norm(), 8).unwrap();
         assert!(f3 < 1e-9 && f2 > 0.0);
+    }
+
+    #[test]
+    fn points_that_return_to_a_cell_add_to_it_whatever_their_order() {
+        // a wall crossed back and forth: runs of points in one cell, then in another, then back
+        let wall = grid_points(|a, b| Vector3::new(5.0, a, b));
+        let mut zigzag: Vec<Vector3<f64>> = Vec::new();
+        for chunk in wall.chunks(7) {
+            zigzag.extend(chunk.iter().rev());
+        }
+        zigzag.rotate_left(1000);
+        let ordered = MomentGrid::new(wall.iter().map(|p| (p, p.norm())), 0.25);
+        let mixed = MomentGrid::new(zigzag.iter().map(|p| (p, p.norm())), 0.25);
+        for band in 0..BANDS {
+            assert_eq!(ordered.bands[band].len(), mixed.bands[band].len());
+        }
+        for q in wall.iter().step_by(37) {
+            let a = ordered.plane_eigenvalues(q, q.norm(), 1).unwrap();
+            let b = mixed.plane_eigenvalues(q, q.norm(), 1).unwrap();
+            // (the wall's two spreads are equal, so only their sum is well conditioned)
+            let (sa, sb) = (a[0] + a[1], b[0] + b[1]);
+            assert!((sa - sb).abs() <= 1e-12 * sa, "{a:?} against {b:?}");
+            assert!(a[2] < 1e-9 && b[2] < 1e-9, "{a:?} against {b:?}");
+        }
+        // every point counted once: the whole wall is 3 600 points in its cells
+        let count: u32 = ordered.bands[0].moments.iter().map(|m| m.n).sum();
+        let mixed_count: u32 = mixed.bands[0].moments.iter().map(|m| m.n).sum();
+        assert_eq!((count, mixed_count), (3600, 3600));
     }
 
     #[test]
