@@ -76,7 +76,7 @@ pub struct ScanToMapParams {
     /// Weight of edge residuals relative to plane residuals.
     pub edge_weight: f64,
     /// A point's correspondence is searched again only after it moved more than this since
-    /// its last search (m); 0 searches every iteration. A tenth of the map's plane leaf: the
+    /// its last search (m); 0 searches every iteration. A quarter of the map's plane leaf: the
     /// neighbours' plane still holds there, and fewer re-searches mean fewer correspondences
     /// flipping between iterations (docs/benchmarks.md, twenty-third session).
     pub reuse_distance_m: f64,
