@@ -109,11 +109,22 @@ impl Config {
         if let Some(v) = self.window.lidar_sigma_m {
             positive.push(("window.lidar_sigma_m", v));
         }
-        let bearing = self.window.lidar_bearing_sigma_rad;
-        if !(bearing.is_finite() && bearing >= 0.0) {
-            return Err(Error::Config(format!(
-                "window.lidar_bearing_sigma_rad = {bearing} must be zero or positive"
-            )));
+        let non_negative = [
+            (
+                "window.lidar_bearing_sigma_rad",
+                self.window.lidar_bearing_sigma_rad,
+            ),
+            (
+                "keyframes.constrained_min_eigenvalue",
+                self.keyframes.constrained_min_eigenvalue,
+            ),
+        ];
+        for (key, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Config(format!(
+                    "{key} = {v} must be zero or positive"
+                )));
+            }
         }
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -137,12 +148,6 @@ impl Config {
                 "keyframes.constrained_translation_m = {} must be at least \
                  keyframes.min_translation_m = {}",
                 kf.constrained_translation_m, kf.min_translation_m
-            )));
-        }
-        if !(kf.constrained_min_eigenvalue.is_finite() && kf.constrained_min_eigenvalue >= 0.0) {
-            return Err(Error::Config(format!(
-                "keyframes.constrained_min_eigenvalue = {} must be zero or positive",
-                kf.constrained_min_eigenvalue
             )));
         }
         if self.window.size < 2 {
@@ -185,6 +190,13 @@ mod tests {
         assert!(err.contains("keyframes.constrained_translation_m"), "{err}");
         c.keyframes.constrained_translation_m = f64::NAN;
         assert!(c.validate().is_err());
+        let mut c = Config::default();
+        c.keyframes.constrained_min_eigenvalue = -0.01;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("keyframes.constrained_min_eigenvalue"),
+            "{err}"
+        );
     }
 
     #[test]
