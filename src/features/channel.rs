@@ -159,7 +159,7 @@ impl<'a> Prefix<'a> {
         let (a, b) = (self.sums.get(hi + 1)?, self.sums.get(lo)?);
         let scatter = scatter_of_sums(n, std::array::from_fn(|k| a[k] - b[k]));
         let dir = (self.pts.get(hi)?.p - self.pts.get(lo)?.p).try_normalize(1e-12)?;
-        Some(Window { scatter, dir })
+        Some(Window::new(scatter, dir))
     }
 
     /// The scatter eigenvalues and chord direction of points `lo..=hi`.
@@ -168,13 +168,26 @@ impl<'a> Prefix<'a> {
     }
 }
 
-/// A run of points: its scatter matrix and chord direction.
+/// A run of points: its scatter matrix `S`, chord direction `d`, and `S d` and the chord's
+/// Rayleigh quotient `d^T S d`, which both the straightness bound and the plane score use.
 struct Window {
     scatter: Matrix3<f64>,
     dir: Vector3<f64>,
+    scatter_dir: Vector3<f64>,
+    rayleigh: f64,
 }
 
 impl Window {
+    fn new(scatter: Matrix3<f64>, dir: Vector3<f64>) -> Window {
+        let scatter_dir = scatter * dir;
+        Window {
+            scatter,
+            dir,
+            scatter_dir,
+            rayleigh: dir.dot(&scatter_dir),
+        }
+    }
+
     /// The largest two eigenvalues (closed form); `None` if the run has no spread.
     fn fit(&self) -> Option<Fit> {
         let [l1, l2, _] = sym3_eigenvalues(&self.scatter);
@@ -192,12 +205,11 @@ impl Window {
     /// the chord `e` radians off the principal direction, is within `l2 e^2` of `l1`, far below
     /// `l2` on a straight run. Infinite for a run without spread.
     fn spread_ratio(&self) -> f64 {
-        let v = self.scatter * self.dir;
-        let r = self.dir.dot(&v);
+        let r = self.rayleigh;
         if r.is_nan() || r <= 0.0 {
             return f64::INFINITY;
         }
-        let l1 = v.norm_squared() / r;
+        let l1 = self.scatter_dir.norm_squared() / r;
         (self.scatter.trace() - l1).max(0.0) / l1
     }
 
@@ -206,7 +218,7 @@ impl Window {
     /// the chord direction bounds `l1` from below, so `l2 <= trace - l1 <= trace - r`; a `true`
     /// is certain (up to rounding), a `false` only means "look closer".
     fn surely_straight(&self, ratio: f64, dev_m: f64) -> bool {
-        let r = self.dir.dot(&(self.scatter * self.dir));
+        let r = self.rayleigh;
         r > 0.0 && self.scatter.trace() - r < ratio * r + dev_m * dev_m
     }
 }
@@ -769,10 +781,7 @@ mod tests {
         }
         let single = Prefix::new(&[]);
         assert!(single.window(0, 0).is_none());
-        let flat = Window {
-            scatter: Matrix3::zeros(),
-            dir: Vector3::x(),
-        };
+        let flat = Window::new(Matrix3::zeros(), Vector3::x());
         assert_eq!(flat.spread_ratio(), f64::INFINITY);
     }
 }
