@@ -18,7 +18,10 @@ tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 for s in "$@"; do
   d=$sim/$s
-  bag=$(ls "$d"/"$s".bag "$d"/"$s".mcap 2>/dev/null | head -1)
+  bag=
+  for f in "$d/$s.bag" "$d/$s.mcap"; do
+    if [ -f "$f" ]; then bag=$f; break; fi
+  done
   [ -n "$bag" ] || { echo "$s: no $d/$s.bag or .mcap" >&2; exit 2; }
   sum=0; n=0
   for leaf in $leaves; do
