@@ -105,12 +105,23 @@ where
         return None;
     }
     let c = sum / n as f64;
-    let mut cov = Matrix3::zeros();
+    // the six distinct entries of `sum (p - c)(p - c)^T` (the matrix is symmetric)
+    let mut m = [0.0; 6];
     for p in points {
         let d = p - c;
-        cov += d * d.transpose();
+        for (m, v) in m.iter_mut().zip([
+            d.x * d.x,
+            d.x * d.y,
+            d.x * d.z,
+            d.y * d.y,
+            d.y * d.z,
+            d.z * d.z,
+        ]) {
+            *m += v;
+        }
     }
-    cov /= n as f64;
+    let [xx, xy, xz, yy, yz, zz] = m.map(|v| v / n as f64);
+    let cov = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
     Some(Scatter {
         centroid: c,
         ..scatter_eigen(cov)

@@ -189,6 +189,25 @@ impl Normal {
         self
     }
 
+    /// Records a residual of norm `dist`: `None` when the gate rejects it, else its weight
+    /// (`base_w` times the kernel's), added to the total.
+    fn weigh(
+        &mut self,
+        dist: f64,
+        gate: f64,
+        base_w: f64,
+        params: &ScanToMapParams,
+    ) -> Option<f64> {
+        self.dists.push(dist);
+        if dist > gate {
+            self.gated += 1;
+            return None;
+        }
+        let w = base_w * kernel_weight(params.kernel, params.kernel_scale_m, dist);
+        self.weight += w;
+        Some(w)
+    }
+
     fn matches(&self) -> usize {
         self.edges + self.planes
     }
@@ -439,14 +458,20 @@ fn linearize(
         .fold(Normal::zero(), |acc, n| acc.add(n))
 }
 
-/// A residual in a common form: `r = A (p_w - c)` with `A` a projector (edge: `I - d d^T`,
-/// 3 rows used) or a normal (plane: `n^T`, as a 3x3 with one non-zero row). `reach_m` is the
-/// distance from the query to the farthest map neighbour used.
+/// A correspondence: a line (`r = A (p_w - c)` with the projector `A = I - d d^T`, three
+/// rows) or a plane (`r = n^T (p_w - c)`, one row). `reach_m` is the distance from the query to
+/// the farthest map neighbour used.
 #[derive(Clone, Copy, Debug)]
 struct Term {
-    a: Matrix3<f64>,
+    shape: Shape,
     c: Vector3<f64>,
     reach_m: f64,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Shape {
+    Line { projector: Matrix3<f64> },
+    Plane { normal: Vector3<f64> },
 }
 
 fn edge_term(
@@ -458,7 +483,9 @@ fn edge_term(
     let m = map.edge_match(p_w, max_d, s)?;
     let d = m.direction;
     Some(Term {
-        a: Matrix3::identity() - d * d.transpose(),
+        shape: Shape::Line {
+            projector: Matrix3::identity() - d * d.transpose(),
+        },
         c: m.point,
         reach_m: m.reach_m,
     })
@@ -471,10 +498,8 @@ fn plane_term(
     s: &mut Vec<Neighbour>,
 ) -> Option<Term> {
     let m = map.plane_match(p_w, max_d, s)?;
-    let mut a = Matrix3::zeros();
-    a.set_row(0, &m.normal.transpose());
     Some(Term {
-        a,
+        shape: Shape::Plane { normal: m.normal },
         c: m.centroid,
         reach_m: m.reach_m,
     })
@@ -525,19 +550,38 @@ fn accumulate(
         let Some(t) = found else {
             continue;
         };
-        let r = t.a * (p_w - t.c);
-        let dist = r.norm();
-        ne.dists.push(dist);
-        if dist > gate {
-            ne.gated += 1;
-            continue;
+        let v = p_w - t.c;
+        match &t.shape {
+            Shape::Line { projector } => {
+                let r = projector * v;
+                let dist = r.norm();
+                let Some(w) = ne.weigh(dist, gate, base_w, params) else {
+                    continue;
+                };
+                let j = line_jacobian(projector, &rot, &p);
+                ne.h += w * j.transpose() * j;
+                ne.g += w * j.transpose() * r;
+                ne.sq_sum += dist * dist;
+            }
+            Shape::Plane { normal } => {
+                let r = normal.dot(&v);
+                let dist = (r * r).sqrt();
+                let Some(w) = ne.weigh(dist, gate, base_w, params) else {
+                    continue;
+                };
+                // one row: `w j^T j` and `w j^T r` as outer products, not 3x6 products of
+                // which two rows are zero
+                let j = plane_jacobian(normal, &rot, &p);
+                let wj = w * j;
+                for (col, &jc) in j.iter().enumerate() {
+                    for (row, &wjr) in wj.iter().enumerate() {
+                        ne.h[(row, col)] += wjr * jc;
+                    }
+                }
+                ne.g += wj * r;
+                ne.sq_sum += dist * dist;
+            }
         }
-        let w = base_w * kernel_weight(params.kernel, params.kernel_scale_m, dist);
-        let j = jacobian(&t.a, &rot, &p);
-        ne.h += w * j.transpose() * j;
-        ne.g += w * j.transpose() * r;
-        ne.weight += w;
-        ne.sq_sum += dist * dist;
         if is_edge {
             ne.edges += 1;
         } else {
@@ -548,12 +592,30 @@ fn accumulate(
 }
 
 /// `d r / d [dtheta; dt] = A [-R [p]x, R]` for `r = A (R p + t - c)`.
-fn jacobian(a: &Matrix3<f64>, rot: &Matrix3<f64>, p: &Vector3<f64>) -> nalgebra::Matrix3x6<f64> {
+fn line_jacobian(
+    a: &Matrix3<f64>,
+    rot: &Matrix3<f64>,
+    p: &Vector3<f64>,
+) -> nalgebra::Matrix3x6<f64> {
     let mut j = nalgebra::Matrix3x6::zeros();
     j.fixed_view_mut::<3, 3>(0, 0)
         .copy_from(&(-a * rot * hat(p)));
     j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(a * rot));
     j
+}
+
+/// `d r / d [dtheta; dt] = [-n^T R [p]x, n^T R]` for `r = n^T (R p + t - c)`, as a column.
+fn plane_jacobian(n: &Vector3<f64>, rot: &Matrix3<f64>, p: &Vector3<f64>) -> Vector6<f64> {
+    let rotation_part = (-n).transpose() * rot * hat(p);
+    let translation_part = n.transpose() * rot;
+    Vector6::new(
+        rotation_part[0],
+        rotation_part[1],
+        rotation_part[2],
+        translation_part[0],
+        translation_part[1],
+        translation_part[2],
+    )
 }
 
 /// IRLS weight of a residual with norm `r`.
