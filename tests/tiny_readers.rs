@@ -223,3 +223,34 @@ fn prefix_formats_hold_the_first_messages_of_the_full_recording() {
         assert_eq!(got.as_slice(), &reference[..got.len()], "{rel}");
     }
 }
+
+/// The digest a run takes of the bytes it reads equals the plain BLAKE3 of the file, whether
+/// the run read every message, only the first one, or none (what the reads skipped or did not
+/// reach is read when the digest is finished); a folder bag has none (the run hashes it apart).
+#[test]
+fn digest_of_the_reads_is_the_file_digest() {
+    let files = ["tiny/tiny.bag", "tiny/tiny.mcap", "tiny/tiny_ros1.mcap"];
+    for file in files {
+        let path = common::testdata(file);
+        let whole = mmslam::output::run::input_digest(&path).unwrap();
+        for read in [usize::MAX, 1, 0] {
+            let src = bag::open(&path).unwrap();
+            assert!(src.start_digest().unwrap(), "{file}");
+            let all: Vec<usize> = (0..src.topics().len()).collect();
+            assert_eq!(
+                src.messages(&all).take(read).filter(|m| m.is_ok()).count() > 0,
+                read > 0
+            );
+            let (bytes, blake3) = src.finish_digest().unwrap().unwrap();
+            assert_eq!(
+                (bytes, blake3.as_str()),
+                (whole.bytes, whole.blake3.as_str()),
+                "{file}"
+            );
+            assert_eq!(bytes, std::fs::metadata(&path).unwrap().len());
+        }
+    }
+    let folder = bag::open(&common::testdata("tiny/tiny_ros2")).unwrap();
+    assert!(!folder.start_digest().unwrap());
+    assert!(folder.finish_digest().unwrap().is_none());
+}

@@ -6,6 +6,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use mmslam::bag::{RoleOverrides, SensorStream};
 use mmslam::calib::Rig;
 use mmslam::config::Config;
+use mmslam::output::run::InputDigest;
 use mmslam::pipeline::{self, RunOptions};
 use mmslam::report::Reporter;
 use std::path::{Path, PathBuf};
@@ -73,10 +74,15 @@ pub fn run(args: &RunArgs) -> Result<()> {
         max_sweeps: args.max_sweeps,
         no_loops: args.no_loops,
     };
-    // The input digest for run.json, read beside the run (the bag is streamed twice).
-    let digest = {
+    // The input digest for run.json: of the bytes the run reads (a single-file bag, read in
+    // order), else read beside the run on a thread of its own (the bag is streamed twice).
+    let digest = if stream.source().start_digest()? {
+        None
+    } else {
         let bag = args.bag.clone();
-        std::thread::spawn(move || mmslam::output::run::input_digest(&bag))
+        Some(std::thread::spawn(move || {
+            mmslam::output::run::input_digest(&bag)
+        }))
     };
     let bar = progress_bar();
     let output = pipeline::run(&stream, &config, &options, &mut reporter, &mut |f| {
@@ -92,9 +98,15 @@ pub fn run(args: &RunArgs) -> Result<()> {
             args.out.display()
         );
     }
-    let input_digest = digest
-        .join()
-        .map_err(|_| anyhow::anyhow!("internal error: the input digest thread panicked"))??;
+    let input_digest = match digest {
+        Some(thread) => thread
+            .join()
+            .map_err(|_| anyhow::anyhow!("internal error: the input digest thread panicked"))??,
+        None => match stream.source().finish_digest()? {
+            Some((bytes, blake3)) => InputDigest { bytes, blake3 },
+            None => mmslam::output::run::input_digest(&args.bag)?,
+        },
+    };
     let written = mmslam::output::run::write_all(
         &args.out,
         &output,

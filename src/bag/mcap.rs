@@ -37,6 +37,7 @@ pub fn open(path: &Path) -> Result<BlockSource> {
     let mut warnings = table.conflict_warnings();
     let (topics, remap) = table.finish();
     warnings.extend(scan.warnings.iter().cloned());
+    let file = scan.file.clone();
     let blocks = scan.into_blocks(0, &remap);
     Ok(BlockSource {
         path: path.to_path_buf(),
@@ -44,6 +45,7 @@ pub fn open(path: &Path) -> Result<BlockSource> {
         topics,
         warnings,
         blocks,
+        file: Some(file),
     })
 }
 

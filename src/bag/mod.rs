@@ -29,6 +29,7 @@ pub use stream::{SensorMsg, SensorStream};
 use crate::error::{Error, Result};
 use crate::time::Stamp;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// One topic of a bag, with statistics gathered when the bag was opened.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -74,6 +75,18 @@ pub trait MessageSource: Send + Sync {
     fn warnings(&self) -> &[String];
     /// Messages of the selected topics (indices into `topics()`), in log-time order.
     fn messages(&self, topics: &[usize]) -> Messages<'_>;
+
+    /// From now on, reading the messages also digests the file (a single-file bag): `false`
+    /// when this source cannot ([`MessageSource::finish_digest`] then says `None`).
+    fn start_digest(&self) -> Result<bool> {
+        Ok(false)
+    }
+
+    /// The bag file's length and BLAKE3 digest (hex) after [`MessageSource::start_digest`]:
+    /// what the reads did not cover is read now.
+    fn finish_digest(&self) -> Result<Option<(u64, String)>> {
+        Ok(None)
+    }
 
     /// Index of a topic by name.
     fn topic_index(&self, name: &str) -> Option<usize> {
@@ -156,6 +169,8 @@ pub struct BlockSource {
     pub(crate) topics: Vec<TopicInfo>,
     pub(crate) warnings: Vec<String>,
     pub(crate) blocks: Vec<merge::Block>,
+    /// The handle the blocks are read through, when the source is one file.
+    pub(crate) file: Option<Arc<file::RandomAccess>>,
 }
 
 impl MessageSource for BlockSource {
@@ -173,5 +188,17 @@ impl MessageSource for BlockSource {
     }
     fn messages(&self, topics: &[usize]) -> Messages<'_> {
         Messages::new(&self.path, &self.blocks, topics, self.topics.len())
+    }
+    fn start_digest(&self) -> Result<bool> {
+        match &self.file {
+            Some(f) => f.start_digest().map(|()| true),
+            None => Ok(false),
+        }
+    }
+    fn finish_digest(&self) -> Result<Option<(u64, String)>> {
+        match &self.file {
+            Some(f) => f.finish_digest(),
+            None => Ok(None),
+        }
     }
 }

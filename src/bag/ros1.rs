@@ -164,8 +164,10 @@ pub fn open(path: &Path) -> Result<BlockSource> {
         .iter()
         .filter_map(|(&c, &t)| remap.get(t).map(|&r| (c, r)))
         .collect();
+    // the blocks' own handle: only they read through it, in block order (the digest)
+    let block_file = Arc::new(RandomAccess::open(path)?);
     let loader: Arc<dyn BlockLoader> = Arc::new(Ros1Loader {
-        file: RandomAccess::open(path)?,
+        file: block_file.clone(),
         conns: conn_final.clone(),
     });
     let blocks = chunks
@@ -197,6 +199,7 @@ pub fn open(path: &Path) -> Result<BlockSource> {
         topics,
         warnings,
         blocks,
+        file: Some(block_file),
     })
 }
 
@@ -330,7 +333,7 @@ fn index_section(
 }
 
 struct Ros1Loader {
-    file: RandomAccess,
+    file: Arc<RandomAccess>,
     conns: BTreeMap<u32, usize>,
 }
 

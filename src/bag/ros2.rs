@@ -69,6 +69,7 @@ pub fn open_db3(path: &Path) -> Result<BlockSource> {
         topics,
         warnings,
         blocks: scan.into_blocks(0, &remap),
+        file: None,
     })
 }
 
@@ -237,6 +238,7 @@ fn open_files(
         topics,
         warnings,
         blocks,
+        file: None,
     })
 }
 

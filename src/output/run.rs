@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 /// What `run.json` says about the run besides its results.
 pub struct RunContext<'a> {
     pub input: &'a Path,
-    /// Of `input` ([`input_digest`], computed beside the run).
+    /// Of `input` ([`input_digest`], or the same digest of the run's own reads).
     pub input_digest: &'a InputDigest,
     pub source: &'a dyn MessageSource,
     pub config: &'a Config,
@@ -177,8 +177,9 @@ const DIGEST_BUFFER_BYTES: usize = 128 << 10;
 
 /// Size and BLAKE3 digest of the input: the file, or every file of a bag folder in name order
 /// (BLAKE3 rather than SHA-256: about 10x less CPU on machines without SHA instructions, where
-/// hashing a 0.5 GB bag cost as much as 2 ms per sweep). One thread: `mmslam run` computes it on
-/// a thread of its own while the bag is processed.
+/// hashing a 0.5 GB bag cost as much as 2 ms per sweep). One thread: `mmslam run` computes it so
+/// for a bag folder, on a thread of its own while the bag is processed; a single-file bag it
+/// digests from the reads of the run itself (`MessageSource::start_digest`), the same digest.
 pub fn input_digest(path: &Path) -> Result<InputDigest> {
     let mut files = Vec::new();
     if path.is_dir() {
