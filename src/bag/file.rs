@@ -1,6 +1,8 @@
 //! Positioned reads of a bag file. Bags can be far larger than memory, so nothing maps or
 //! slurps the whole file; each read is bounds-checked against the file length first, so a
-//! corrupt length field can never make us allocate more than the file holds.
+//! corrupt length field can never make us allocate more than the file holds. The reads can
+//! also feed a BLAKE3 digest of the file ([`RandomAccess::start_digest`]): a run that reads a
+//! bag in order then hashes it without reading it twice.
 
 use super::bag_err;
 use crate::error::{Error, Result};
@@ -54,8 +56,14 @@ impl Digest {
 
     /// Reads and digests `next..end`.
     fn read_to(&mut self, file: &mut File, end: u64) -> std::io::Result<()> {
+        if end <= self.next {
+            return Ok(());
+        }
         file.seek(SeekFrom::Start(self.next))?;
-        let mut buf = vec![0u8; DIGEST_READ_BYTES];
+        // a gap between two chunks is a few hundred bytes: no larger buffer than it needs
+        let size = usize::try_from(end - self.next)
+            .map_or(DIGEST_READ_BYTES, |g| g.min(DIGEST_READ_BYTES));
+        let mut buf = vec![0u8; size];
         while self.next < end {
             let want = usize::try_from(end - self.next).map_or(buf.len(), |w| w.min(buf.len()));
             let n = file.read(buf.get_mut(..want).unwrap_or_default())?;
