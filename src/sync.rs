@@ -73,6 +73,38 @@ impl Sweep {
     pub fn num_points(&self) -> usize {
         self.lidars.iter().map(|l| l.points.len()).sum()
     }
+
+    /// Every point of the rig's LiDARs in the body frame, with its range from its LiDAR, in
+    /// sweep order (LiDARs, then their points): what the global map and loop closure each take
+    /// of a keyframe's sweep, transformed once for both.
+    pub fn body_points(&self, rig: &Rig) -> Vec<BodyPoint<'_>> {
+        let mut out = Vec::with_capacity(self.num_points());
+        for sp in &self.lidars {
+            let Some(lidar) = rig.lidar(sp.sensor) else {
+                continue;
+            };
+            out.extend(sp.points.iter().map(|p| {
+                let l = nalgebra::Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
+                BodyPoint {
+                    body: (lidar.body_from_lidar * l).coords,
+                    range_m: l.coords.norm(),
+                    point: p,
+                    sensor: sp.sensor,
+                }
+            }));
+        }
+        out
+    }
+}
+
+/// A sweep point in the body frame ([`Sweep::body_points`]).
+#[derive(Clone, Copy, Debug)]
+pub struct BodyPoint<'a> {
+    pub body: nalgebra::Vector3<f64>,
+    /// Distance from its LiDAR (m).
+    pub range_m: f64,
+    pub point: &'a LidarPoint,
+    pub sensor: SensorId,
 }
 
 /// The stateful cutter. Feed it messages in log-time order, take sweeps as they become ready.

@@ -14,7 +14,6 @@ pub mod pose_graph;
 #[cfg(test)]
 mod tests;
 
-use crate::calib::Rig;
 use crate::error::Result;
 use crate::geom::Pose;
 use crate::geom::pose::interpolate;
@@ -22,10 +21,10 @@ use crate::io::spill::{SpillFile, codec};
 use crate::registration::gicp::{GicpParams, Stage};
 use crate::registration::voxel;
 use crate::solver::{LmParams, Loss, SolveReport};
-use crate::sync::Sweep;
+use crate::sync::BodyPoint;
 use crate::time::Stamp;
 use loops::{KeyframeClouds, LoopRecord, LoopRegistration, Measurement};
-use nalgebra::{Point3, Vector3};
+use nalgebra::Vector3;
 use pose_graph::{Edge, PoseGraph, diagonal_sqrt_info};
 use serde::{Deserialize, Serialize};
 
@@ -227,23 +226,15 @@ impl LoopClosure {
         &self.params
     }
 
-    /// The deskewed points of a sweep in the body frame, range-gated and voxel-downsampled
-    /// (`[loops]` `min_range_m`, `max_range_m`, `voxel_m`): the cloud a keyframe is offered
-    /// with.
-    pub fn keyframe_cloud(p: &LoopParams, sweep: &Sweep, rig: &Rig) -> Vec<Vector3<f64>> {
-        let mut pts = Vec::with_capacity(sweep.num_points());
-        for sp in &sweep.lidars {
-            let Some(lidar) = rig.lidar(sp.sensor) else {
-                continue;
-            };
-            for q in &sp.points {
-                let l = Point3::new(q.xyz[0] as f64, q.xyz[1] as f64, q.xyz[2] as f64);
-                let r = l.coords.norm();
-                if r >= p.min_range_m && r <= p.max_range_m {
-                    pts.push((lidar.body_from_lidar * l).coords);
-                }
-            }
-        }
+    /// The deskewed points of a sweep in the body frame ([`crate::sync::Sweep::body_points`]), range-gated
+    /// and voxel-downsampled (`[loops]` `min_range_m`, `max_range_m`, `voxel_m`): the cloud a
+    /// keyframe is offered with.
+    pub fn keyframe_cloud(p: &LoopParams, points: &[BodyPoint<'_>]) -> Vec<Vector3<f64>> {
+        let pts: Vec<Vector3<f64>> = points
+            .iter()
+            .filter(|q| q.range_m >= p.min_range_m && q.range_m <= p.max_range_m)
+            .map(|q| q.body)
+            .collect();
         voxel::downsample(&pts, p.voxel_m)
     }
 

@@ -101,14 +101,14 @@ impl BackEnd {
             if let Some(c) = &job.correction {
                 deskew_sweep(&mut job.sweep, rig, c);
             }
-            self.map
-                .add_keyframe(&job.sweep, rig, &job.world_from_body)?;
+            let points = job.sweep.body_points(rig);
+            self.map.add_keyframe(&points, &job.world_from_body)?;
             self.timings.mapping_s += clock.lap();
             if let Some((params, tx)) = &loops {
                 let next = LoopJob {
                     stamp: job.sweep.end,
                     world_from_body: job.world_from_body,
-                    cloud: LoopClosure::keyframe_cloud(params, &job.sweep, rig),
+                    cloud: LoopClosure::keyframe_cloud(params, &points),
                 };
                 self.timings.loops_s += clock.lap();
                 if tx.send(next).is_err() {

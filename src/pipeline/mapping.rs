@@ -8,13 +8,12 @@
 //! keyframe order, while rendering. Memory is then the keyframe poses plus the map being
 //! rendered (points and a bit per claimed voxel), not the recording's points.
 
-use crate::calib::Rig;
 use crate::error::Result;
 use crate::geom::Pose;
 use crate::io::spill::{SpillFile, codec};
 use crate::output::MapCloud;
 use crate::spatial::{first_per_voxel, voxel_key};
-use crate::sync::Sweep;
+use crate::sync::BodyPoint;
 use crate::time::Stamp;
 use nalgebra::Point3;
 use rayon::prelude::*;
@@ -222,37 +221,28 @@ impl GlobalMap {
         self.clouds.bytes()
     }
 
-    /// Adds a keyframe from a deskewed sweep (points in each LiDAR's frame at the sweep end).
+    /// Adds a keyframe from its deskewed sweep's points in the body frame
+    /// ([`crate::sync::Sweep::body_points`]; the sweep's points were in each LiDAR's frame at the sweep end).
     /// Fails only when the temporary file cannot be written.
-    pub fn add_keyframe(&mut self, sweep: &Sweep, rig: &Rig, world_from_body: &Pose) -> Result<()> {
+    pub fn add_keyframe(&mut self, points: &[BodyPoint<'_>], world_from_body: &Pose) -> Result<()> {
         let (r_min, r_max) = (self.params.min_range_m, self.params.max_range_m);
-        let mut points = Vec::with_capacity(sweep.num_points());
-        for sp in &sweep.lidars {
-            let Some(lidar) = rig.lidar(sp.sensor) else {
-                continue;
-            };
-            for p in &sp.points {
-                let l = Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
-                let r = l.coords.norm();
-                if r >= r_min && r <= r_max {
-                    let b = lidar.body_from_lidar * l;
-                    points.push((b.coords, p, sp.sensor.0));
-                }
-            }
-        }
+        let points: Vec<&BodyPoint<'_>> = points
+            .iter()
+            .filter(|p| p.range_m >= r_min && p.range_m <= r_max)
+            .collect();
         // the first point of each voxel, in input order
         let keys: Vec<[i64; 3]> = points
             .iter()
-            .map(|(b, _, _)| voxel_key(b, self.params.voxel_m))
+            .map(|p| voxel_key(&p.body, self.params.voxel_m))
             .collect();
         let kept = first_per_voxel(&keys);
         let mut record = Vec::with_capacity(kept.len() * KEYPOINT_LEN);
-        for (b, p, sensor) in kept.iter().filter_map(|&i| points.get(i)) {
+        for p in kept.iter().filter_map(|&i| points.get(i)) {
             KeyPoint {
-                xyz: [b.x as f32, b.y as f32, b.z as f32],
-                intensity: p.intensity,
-                t: p.t,
-                sensor: *sensor,
+                xyz: [p.body.x as f32, p.body.y as f32, p.body.z as f32],
+                intensity: p.point.intensity,
+                t: p.point.t,
+                sensor: p.sensor.0,
             }
             .encode(&mut record);
         }
