@@ -28,9 +28,6 @@ struct Inner {
 /// (an index at the end of the file, read while opening) waits for [`RandomAccess::finish_digest`].
 const GAP_FILL_BYTES: u64 = 1 << 20;
 
-/// Bytes per read when the digest fills a gap or the rest of the file.
-const DIGEST_READ_BYTES: usize = 128 << 10;
-
 /// BLAKE3 of a file's prefix `0..next`, fed by the reads that continue it.
 struct Digest {
     hasher: blake3::Hasher,
@@ -60,21 +57,14 @@ impl Digest {
             return Ok(());
         }
         file.seek(SeekFrom::Start(self.next))?;
-        // a gap between two chunks is a few hundred bytes: no larger buffer than it needs
-        let size = usize::try_from(end - self.next)
-            .map_or(DIGEST_READ_BYTES, |g| g.min(DIGEST_READ_BYTES));
-        let mut buf = vec![0u8; size];
-        while self.next < end {
-            let want = usize::try_from(end - self.next).map_or(buf.len(), |w| w.min(buf.len()));
-            let n = file.read(buf.get_mut(..want).unwrap_or_default())?;
-            if n == 0 {
-                return Err(std::io::Error::new(
-                    std::io::ErrorKind::UnexpectedEof,
-                    "file shrank while reading",
-                ));
-            }
-            self.hasher.update(buf.get(..n).unwrap_or_default());
-            self.next += n as u64;
+        let want = end - self.next;
+        let n = crate::io::hash_from(&mut self.hasher, file, want)?;
+        self.next += n;
+        if n < want {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::UnexpectedEof,
+                "file shrank while reading",
+            ));
         }
         Ok(())
     }

@@ -226,9 +226,9 @@ impl LoopClosure {
         &self.params
     }
 
-    /// The deskewed points of a sweep in the body frame ([`crate::sync::Sweep::body_points`]), range-gated
-    /// and voxel-downsampled (`[loops]` `min_range_m`, `max_range_m`, `voxel_m`): the cloud a
-    /// keyframe is offered with.
+    /// The deskewed points of a sweep in the body frame
+    /// ([`crate::sync::Sweep::body_points`]), range-gated and voxel-downsampled (`[loops]`
+    /// `min_range_m`, `max_range_m`, `voxel_m`): the cloud a keyframe is offered with.
     pub fn keyframe_cloud(p: &LoopParams, points: &[BodyPoint<'_>]) -> Vec<Vector3<f64>> {
         let pts: Vec<Vector3<f64>> = points
             .iter()

@@ -12,7 +12,6 @@ use crate::pipeline::report::{StageTimings, Stopwatch};
 use crate::pipeline::{RunOptions, RunOutput};
 use crate::report::Reporter;
 use serde_json::json;
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 /// What `run.json` says about the run besides its results.
@@ -172,9 +171,6 @@ pub struct InputDigest {
     pub blake3: String,
 }
 
-/// Bytes per read of [`input_digest`].
-const DIGEST_BUFFER_BYTES: usize = 128 << 10;
-
 /// Size and BLAKE3 digest of the input: the file, or every file of a bag folder in name order
 /// (BLAKE3 rather than SHA-256: about 10x less CPU on machines without SHA instructions, where
 /// hashing a 0.5 GB bag cost as much as 2 ms per sweep). One thread: `mmslam run` computes it so
@@ -196,19 +192,10 @@ pub fn input_digest(path: &Path) -> Result<InputDigest> {
     }
     let mut hasher = blake3::Hasher::new();
     let mut bytes = 0u64;
-    // A buffer that stays in the L2 cache: with 8 MiB the kernel's copy and the hash each went
-    // through memory, and reading the 662 MB office bag cost 0.83 s CPU instead of 0.35 s.
-    let mut buf = vec![0u8; DIGEST_BUFFER_BYTES];
     for f in &files {
         let mut file = std::fs::File::open(f).map_err(|e| Error::io(f, e))?;
-        loop {
-            let n = file.read(&mut buf).map_err(|e| Error::io(f, e))?;
-            if n == 0 {
-                break;
-            }
-            bytes += n as u64;
-            hasher.update(buf.get(..n).unwrap_or_default());
-        }
+        bytes +=
+            crate::io::hash_from(&mut hasher, &mut file, u64::MAX).map_err(|e| Error::io(f, e))?;
     }
     Ok(InputDigest {
         bytes,

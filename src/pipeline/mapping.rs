@@ -222,8 +222,8 @@ impl GlobalMap {
     }
 
     /// Adds a keyframe from its deskewed sweep's points in the body frame
-    /// ([`crate::sync::Sweep::body_points`]; the sweep's points were in each LiDAR's frame at the sweep end).
-    /// Fails only when the temporary file cannot be written.
+    /// ([`crate::sync::Sweep::body_points`]; the sweep's points were in each LiDAR's frame at
+    /// the sweep end). Fails only when the temporary file cannot be written.
     pub fn add_keyframe(&mut self, points: &[BodyPoint<'_>], world_from_body: &Pose) -> Result<()> {
         let (r_min, r_max) = (self.params.min_range_m, self.params.max_range_m);
         let points: Vec<&BodyPoint<'_>> = points
