@@ -439,7 +439,7 @@ fn linearize(
         .map(|(c, cache)| {
             let term = |q: &Vector3<f64>, s: &mut Vec<Neighbour>| edge_term(map, q, max_d, s);
             let pts = c.iter().map(|p| p.xyz);
-            accumulate(pts, cache, pose, max_d, term, gate, params, true)
+            accumulate(pts, cache, pose, max_d, term, gate, params)
         })
         .collect();
     let plane_parts: Vec<Normal> = frame
@@ -449,7 +449,7 @@ fn linearize(
         .map(|(c, cache)| {
             let term = |q: &Vector3<f64>, s: &mut Vec<Neighbour>| plane_term(map, q, max_d, s);
             let pts = c.iter().map(|p| p.xyz);
-            accumulate(pts, cache, pose, max_d, term, gate, params, false)
+            accumulate(pts, cache, pose, max_d, term, gate, params)
         })
         .collect();
     edge_parts
@@ -527,7 +527,7 @@ fn lookup(
     term
 }
 
-#[allow(clippy::too_many_arguments)]
+/// The normal equations of the points' correspondences (lines weighted by `edge_weight`).
 fn accumulate(
     points: impl Iterator<Item = Vector3<f64>>,
     cache: &mut [Cached],
@@ -536,12 +536,10 @@ fn accumulate(
     term: impl Fn(&Vector3<f64>, &mut Vec<Neighbour>) -> Option<Term>,
     gate: f64,
     params: &ScanToMapParams,
-    is_edge: bool,
 ) -> Normal {
     let mut ne = Normal::zero();
     let mut scratch = Vec::new();
     let rot = pose.rotation.to_rotation_matrix().into_inner();
-    let base_w = if is_edge { params.edge_weight } else { 1.0 };
     for (p, cached) in points.zip(cache.iter_mut()) {
         let p_w = pose.transform_point(&p.into()).coords;
         let found = lookup(cached, &p_w, max_d, params.reuse_distance_m, || {
@@ -555,18 +553,19 @@ fn accumulate(
             Shape::Line { projector } => {
                 let r = projector * v;
                 let dist = r.norm();
-                let Some(w) = ne.weigh(dist, gate, base_w, params) else {
+                let Some(w) = ne.weigh(dist, gate, params.edge_weight, params) else {
                     continue;
                 };
                 let j = line_jacobian(projector, &rot, &p);
                 ne.h += w * j.transpose() * j;
                 ne.g += w * j.transpose() * r;
                 ne.sq_sum += dist * dist;
+                ne.edges += 1;
             }
             Shape::Plane { normal } => {
                 let r = normal.dot(&v);
                 let dist = (r * r).sqrt();
-                let Some(w) = ne.weigh(dist, gate, base_w, params) else {
+                let Some(w) = ne.weigh(dist, gate, 1.0, params) else {
                     continue;
                 };
                 // one row: `w j^T j` and `w j^T r` as outer products, not 3x6 products of
@@ -580,12 +579,8 @@ fn accumulate(
                 }
                 ne.g += wj * r;
                 ne.sq_sum += dist * dist;
+                ne.planes += 1;
             }
-        }
-        if is_edge {
-            ne.edges += 1;
-        } else {
-            ne.planes += 1;
         }
     }
     ne
