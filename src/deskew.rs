@@ -178,7 +178,7 @@ pub fn deskew_points(points: &mut [LidarPoint], body_from_lidar: &Pose, motion: 
     points.par_chunks_mut(CHUNK).for_each(|chunk| {
         for p in chunk {
             let (i, frac) = motion.locate(p.t);
-            let x = Vector3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
+            let x = p.position();
             let q = match (table.get(i), table.get(i + 1)) {
                 (Some(a), Some(b)) => a.apply(&x) * (1.0 - frac) + b.apply(&x) * frac,
                 (Some(a), None) => a.apply(&x),
@@ -232,8 +232,7 @@ mod tests {
         deskew_points(&mut points, &body_from_lidar, &motion);
         let expected = (world_from_end * body_from_lidar).inverse() * landmark;
         for p in &points {
-            let err =
-                (Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64) - expected).norm();
+            let err = (Point3::from(p.position()) - expected).norm();
             assert!(err < 2e-5, "deskew error {err} m");
         }
         // Without deskew the first point is off by the motion over the sweep (decimetres).

@@ -84,7 +84,7 @@ impl Sweep {
                 continue;
             };
             out.extend(sp.points.iter().map(|p| {
-                let l = nalgebra::Point3::new(p.xyz[0] as f64, p.xyz[1] as f64, p.xyz[2] as f64);
+                let l = nalgebra::Point3::from(p.position());
                 BodyPoint {
                     body: (lidar.body_from_lidar * l).coords,
                     range_m: l.coords.norm(),

@@ -13,7 +13,7 @@
 //! of `(R, t)` is `(R^T, -R^T t)`, which nalgebra's `Isometry3::inverse` computes and which a
 //! test below checks.
 
-use crate::decode::LidarScan;
+use crate::decode::{LidarPoint, LidarScan};
 use crate::error::{Error, Result};
 use crate::geom::Pose;
 use crate::registration::gicp::{
@@ -145,13 +145,7 @@ pub struct ExtrinsicQuality {
 pub fn scan_points(scan: &LidarScan, min_range_m: f64, max_range_m: f64) -> Vec<Vector3<f64>> {
     scan.points
         .iter()
-        .map(|p| {
-            Vector3::new(
-                f64::from(p.xyz[0]),
-                f64::from(p.xyz[1]),
-                f64::from(p.xyz[2]),
-            )
-        })
+        .map(LidarPoint::position)
         .filter(|v| {
             let r = v.norm();
             r.is_finite() && r >= min_range_m && r <= max_range_m

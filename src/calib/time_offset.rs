@@ -256,11 +256,7 @@ fn deskewed(
     scan.points
         .iter()
         .filter_map(|pt| {
-            let v = Vector3::new(
-                f64::from(pt.xyz[0]),
-                f64::from(pt.xyz[1]),
-                f64::from(pt.xyz[2]),
-            );
+            let v = pt.position();
             let r = v.norm();
             if !(r >= p.min_range_m && r <= p.max_range_m) {
                 return None;

@@ -31,6 +31,13 @@ pub struct LidarPoint {
     pub ring: u16,
 }
 
+impl LidarPoint {
+    /// The position in the LiDAR frame in double precision (m), as every stage computes with it.
+    pub fn position(&self) -> Vector3<f64> {
+        Vector3::from(self.xyz.map(f64::from))
+    }
+}
+
 /// All points of one LiDAR message.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LidarScan {

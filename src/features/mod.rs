@@ -336,7 +336,7 @@ pub fn extract_features(
 /// Groups valid points by channel (ascending), each channel in time order (ties: input order).
 fn group_channels(points: &[LidarPoint], cfg: &ChannelConfig) -> Vec<(u16, Vec<ChannelPt>)> {
     let valid = |lp: &LidarPoint| {
-        let p = Vector3::new(lp.xyz[0] as f64, lp.xyz[1] as f64, lp.xyz[2] as f64);
+        let p = lp.position();
         let range = p.norm();
         (range.is_finite() && range >= cfg.min_range_m && range <= cfg.max_range_m)
             .then_some((p, range))
