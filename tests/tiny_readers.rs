@@ -232,7 +232,7 @@ fn digest_of_the_reads_is_the_file_digest() {
     let files = ["tiny/tiny.bag", "tiny/tiny.mcap", "tiny/tiny_ros1.mcap"];
     for file in files {
         let path = common::testdata(file);
-        let whole = mmslam::output::run::input_digest(&path).unwrap();
+        let whole = mmslam::output::run::input_digest(std::slice::from_ref(&path)).unwrap();
         for read in [usize::MAX, 1, 0] {
             let src = bag::open(&path).unwrap();
             assert!(src.start_digest().unwrap(), "{file}");
@@ -253,4 +253,39 @@ fn digest_of_the_reads_is_the_file_digest() {
     let folder = bag::open(&common::testdata("tiny/tiny_ros2")).unwrap();
     assert!(!folder.start_digest().unwrap());
     assert!(folder.finish_digest().unwrap().is_none());
+}
+
+/// A bag folder's input digest covers the bag's own files (`metadata.yaml` and the storage
+/// files it lists, in name order), not the other files a user keeps beside them: the digest of
+/// a copy with notes added is the original's, and the plain BLAKE3 of the two files in a row.
+#[test]
+fn a_folder_digest_covers_the_bag_files_only() {
+    let original = common::testdata("tiny/tiny_ros2");
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("tiny_ros2");
+    std::fs::create_dir(&copy).unwrap();
+    for name in ["metadata.yaml", "tiny_ros2.mcap"] {
+        std::fs::copy(original.join(name), copy.join(name)).unwrap();
+    }
+    std::fs::write(copy.join("notes.txt"), b"recorded on a sunny day\n").unwrap();
+    std::fs::write(copy.join("a_first.txt"), b"sorts before the bag's files\n").unwrap();
+    let files = bag::open(&copy).unwrap().files();
+    assert_eq!(
+        files,
+        vec![copy.join("metadata.yaml"), copy.join("tiny_ros2.mcap")]
+    );
+    let digest = mmslam::output::run::input_digest(&files).unwrap();
+    let of_original =
+        mmslam::output::run::input_digest(&bag::open(&original).unwrap().files()).unwrap();
+    assert_eq!(digest, of_original);
+    let mut both = std::fs::read(copy.join("metadata.yaml")).unwrap();
+    both.extend(std::fs::read(copy.join("tiny_ros2.mcap")).unwrap());
+    assert_eq!(digest.bytes, both.len() as u64);
+    assert_eq!(digest.blake3, blake3::hash(&both).to_hex().to_string());
+    // Without metadata.yaml the folder's bag is its storage files.
+    std::fs::remove_file(copy.join("metadata.yaml")).unwrap();
+    assert_eq!(
+        bag::open(&copy).unwrap().files(),
+        vec![copy.join("tiny_ros2.mcap")]
+    );
 }

@@ -75,13 +75,15 @@ pub fn run(args: &RunArgs) -> Result<()> {
         no_loops: args.no_loops,
     };
     // The input digest for run.json: of the bytes the run reads (a single-file bag, read in
-    // order), else read beside the run on a thread of its own (the bag is streamed twice).
+    // order), else of the bag's files read beside the run on a thread of its own (the bag is
+    // streamed twice).
+    let bag_files = stream.source().files();
     let digest = if stream.source().start_digest()? {
         None
     } else {
-        let bag = args.bag.clone();
+        let files = bag_files.clone();
         Some(std::thread::spawn(move || {
-            mmslam::output::run::input_digest(&bag)
+            mmslam::output::run::input_digest(&files)
         }))
     };
     let bar = progress_bar();
@@ -104,7 +106,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
             .map_err(|_| anyhow::anyhow!("internal error: the input digest thread panicked"))??,
         None => match stream.source().finish_digest()? {
             Some((bytes, blake3)) => InputDigest { bytes, blake3 },
-            None => mmslam::output::run::input_digest(&args.bag)?,
+            None => mmslam::output::run::input_digest(&bag_files)?,
         },
     };
     let written = mmslam::output::run::write_all(

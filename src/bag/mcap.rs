@@ -46,6 +46,7 @@ pub fn open(path: &Path) -> Result<BlockSource> {
         warnings,
         blocks,
         file: Some(file),
+        files: vec![path.to_path_buf()],
     })
 }
 

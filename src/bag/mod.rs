@@ -88,6 +88,14 @@ pub trait MessageSource: Send + Sync {
         Ok(None)
     }
 
+    /// The files the bag consists of, in the order its input digest covers them
+    /// ([`crate::output::run::input_digest`]): the opened file, or a rosbag2 folder's
+    /// `metadata.yaml` (if it has one) and the storage files it reads, sorted by path. Other
+    /// files in the folder are not part of the bag.
+    fn files(&self) -> Vec<PathBuf> {
+        vec![self.path().to_path_buf()]
+    }
+
     /// Index of a topic by name.
     fn topic_index(&self, name: &str) -> Option<usize> {
         self.topics().iter().position(|t| t.name == name)
@@ -171,6 +179,8 @@ pub struct BlockSource {
     pub(crate) blocks: Vec<merge::Block>,
     /// The handle the blocks are read through, when the source is one file.
     pub(crate) file: Option<Arc<file::RandomAccess>>,
+    /// [`MessageSource::files`], sorted by path.
+    pub(crate) files: Vec<PathBuf>,
 }
 
 impl MessageSource for BlockSource {
@@ -188,6 +198,9 @@ impl MessageSource for BlockSource {
     }
     fn messages(&self, topics: &[usize]) -> Messages<'_> {
         Messages::new(&self.path, &self.blocks, topics, self.topics.len())
+    }
+    fn files(&self) -> Vec<PathBuf> {
+        self.files.clone()
     }
     fn start_digest(&self) -> Result<bool> {
         match &self.file {

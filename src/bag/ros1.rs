@@ -200,6 +200,7 @@ pub fn open(path: &Path) -> Result<BlockSource> {
         warnings,
         blocks,
         file: Some(block_file),
+        files: vec![path.to_path_buf()],
     })
 }
 

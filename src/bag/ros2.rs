@@ -70,6 +70,7 @@ pub fn open_db3(path: &Path) -> Result<BlockSource> {
         warnings,
         blocks: scan.into_blocks(0, &remap),
         file: None,
+        files: vec![path.to_path_buf()],
     })
 }
 
@@ -99,7 +100,11 @@ pub fn open_dir(dir: &Path) -> Result<BlockSource> {
         .iter()
         .map(|p| resolve_file(dir, p))
         .collect::<Result<Vec<_>>>()?;
-    open_files(dir, storage, compression, &files, &meta)
+    let mut source = open_files(dir, storage, compression, &files, &meta)?;
+    source.files.push(meta_path);
+    source.files.sort();
+    source.files.dedup();
+    Ok(source)
 }
 
 /// A folder without metadata.yaml: its `.db3` or `.mcap` files, sorted by name.
@@ -232,6 +237,8 @@ fn open_files(
         Storage::Sqlite => "rosbag2 (sqlite3)",
         Storage::Mcap => "rosbag2 (mcap)",
     };
+    let mut parts = files.to_vec();
+    parts.sort();
     Ok(BlockSource {
         path: dir.to_path_buf(),
         format: format.into(),
@@ -239,6 +246,7 @@ fn open_files(
         warnings,
         blocks,
         file: None,
+        files: parts,
     })
 }
 

@@ -171,28 +171,17 @@ pub struct InputDigest {
     pub blake3: String,
 }
 
-/// Size and BLAKE3 digest of the input: the file, or every file of a bag folder in name order
-/// (BLAKE3 rather than SHA-256: about 10x less CPU on machines without SHA instructions, where
-/// hashing a 0.5 GB bag cost as much as 2 ms per sweep). One thread: `mmslam run` computes it so
-/// for a bag folder, on a thread of its own while the bag is processed; a single-file bag it
-/// digests from the reads of the run itself (`MessageSource::start_digest`), the same digest.
-pub fn input_digest(path: &Path) -> Result<InputDigest> {
-    let mut files = Vec::new();
-    if path.is_dir() {
-        let entries = std::fs::read_dir(path).map_err(|e| Error::io(path, e))?;
-        for e in entries {
-            let e = e.map_err(|e| Error::io(path, e))?;
-            if e.path().is_file() {
-                files.push(e.path());
-            }
-        }
-        files.sort();
-    } else {
-        files.push(path.to_path_buf());
-    }
+/// Size and BLAKE3 digest of the input: of its `files` one after the other, the bag's own
+/// files ([`crate::bag::MessageSource::files`]: the file, or a bag folder's `metadata.yaml` and
+/// storage files in name order, not whatever else the folder holds). BLAKE3 rather than
+/// SHA-256: about 10x less CPU on machines without SHA instructions, where hashing a 0.5 GB
+/// bag cost as much as 2 ms per sweep. One thread: `mmslam run` computes it so for a bag
+/// folder, on a thread of its own while the bag is processed; a single-file bag it digests
+/// from the reads of the run itself (`MessageSource::start_digest`), the same digest.
+pub fn input_digest(files: &[PathBuf]) -> Result<InputDigest> {
     let mut hasher = blake3::Hasher::new();
     let mut bytes = 0u64;
-    for f in &files {
+    for f in files {
         let mut file = std::fs::File::open(f).map_err(|e| Error::io(f, e))?;
         bytes +=
             crate::io::hash_from(&mut hasher, &mut file, u64::MAX).map_err(|e| Error::io(f, e))?;
@@ -214,7 +203,7 @@ mod tests {
         let empty = dir.path().join("empty.bin");
         std::fs::write(&empty, b"").unwrap();
         // The published BLAKE3 digest of the empty input.
-        let d = input_digest(&empty).unwrap();
+        let d = input_digest(std::slice::from_ref(&empty)).unwrap();
         assert_eq!(d.bytes, 0);
         assert_eq!(
             d.blake3,
@@ -227,7 +216,7 @@ mod tests {
             .collect();
         let big = dir.path().join("big.bin");
         std::fs::write(&big, &data).unwrap();
-        let d = input_digest(&big).unwrap();
+        let d = input_digest(std::slice::from_ref(&big)).unwrap();
         assert_eq!(d.bytes, data.len() as u64);
         assert_eq!(d.blake3, blake3::hash(&data).to_hex().to_string());
     }

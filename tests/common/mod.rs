@@ -65,7 +65,7 @@ pub fn run_tiny(
         let stream =
             SensorStream::open(&bag, Some(&rig), &RoleOverrides::default(), &mut reporter).unwrap();
         let out = run(&stream, config, &options, &mut reporter, &mut |_| {}).unwrap();
-        let input_digest = mmslam::output::run::input_digest(&bag).unwrap();
+        let input_digest = mmslam::output::run::input_digest(&stream.source().files()).unwrap();
         let ctx = RunContext {
             input: &bag,
             input_digest: &input_digest,
