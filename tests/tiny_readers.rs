@@ -289,3 +289,51 @@ fn a_folder_digest_covers_the_bag_files_only() {
         vec![copy.join("tiny_ros2.mcap")]
     );
 }
+
+/// A folder without metadata.yaml is read as one bag from the files of the first file's
+/// storage, and says so: a warning names the files read and the bag files of other kinds left
+/// out (an `.mcap` opened as sqlite, or the reverse, failed before).
+#[test]
+fn a_folder_without_metadata_names_what_it_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("mixed");
+    std::fs::create_dir(&folder).unwrap();
+    std::fs::copy(
+        common::testdata("tiny/tiny_ros2/tiny_ros2.mcap"),
+        folder.join("a.mcap"),
+    )
+    .unwrap();
+    std::fs::copy(
+        common::testdata("tiny/tiny_ros2_sqlite3/tiny_ros2_sqlite3.db3"),
+        folder.join("b.db3"),
+    )
+    .unwrap();
+    std::fs::copy(common::testdata("tiny/tiny.bag"), folder.join("c.bag")).unwrap();
+    let src = bag::open(&folder).unwrap();
+    assert_eq!(src.format(), "rosbag2 (mcap)");
+    assert_eq!(src.files(), vec![folder.join("a.mcap")]);
+    let all: Vec<usize> = (0..src.topics().len()).collect();
+    let reference = bag::open(&common::testdata("tiny/tiny_ros2")).unwrap();
+    let ref_all: Vec<usize> = (0..reference.topics().len()).collect();
+    assert_eq!(
+        src.messages(&all).count(),
+        reference.messages(&ref_all).count()
+    );
+    let w = src.warnings().first().expect("a warning");
+    assert!(
+        w.contains("no metadata.yaml") && w.contains("1 .mcap file(s)") && w.contains("(a.mcap)"),
+        "{w}"
+    );
+    assert!(w.ends_with("not read: b.db3, c.bag"), "{w}");
+    // the sqlite3 storage when its file sorts first
+    std::fs::rename(folder.join("b.db3"), folder.join("0.db3")).unwrap();
+    let src = bag::open(&folder).unwrap();
+    assert_eq!(src.format(), "rosbag2 (sqlite3)");
+    assert!(
+        src.warnings()
+            .first()
+            .is_some_and(|w| w.ends_with("not read: a.mcap, c.bag")),
+        "{:?}",
+        src.warnings()
+    );
+}

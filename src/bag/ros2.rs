@@ -107,32 +107,60 @@ pub fn open_dir(dir: &Path) -> Result<BlockSource> {
     Ok(source)
 }
 
-/// A folder without metadata.yaml: its `.db3` or `.mcap` files, sorted by name.
+/// A folder without metadata.yaml: its `.db3` or `.mcap` files, sorted by name, read as the
+/// parts of one bag; the storage is the first file's, and files of the other storage are left
+/// out. A warning names the files read and the bag-like files left out (rosbag2 always writes
+/// metadata.yaml, so its absence means an interrupted recording or a folder put together by
+/// hand, where two unrelated recordings would be read as one).
 fn open_dir_without_metadata(dir: &Path) -> Result<BlockSource> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+    let mut candidates: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| Error::io(dir, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("db3" | "mcap")))
+        .filter(|p| p.is_file())
+        .filter(|p| matches!(extension(p), "db3" | "mcap" | "bag"))
         .collect();
-    files.sort();
-    let Some(first) = files.first() else {
+    candidates.sort();
+    let Some(first) = candidates.iter().find(|p| extension(p) != "bag") else {
         return Err(bag_err(
             dir,
             "folder has no metadata.yaml and no .db3 or .mcap files",
         ));
     };
-    let storage = if first.extension().is_some_and(|e| e == "mcap") {
-        Storage::Mcap
+    let (storage, ext) = if extension(first) == "mcap" {
+        (Storage::Mcap, "mcap")
     } else {
-        Storage::Sqlite
+        (Storage::Sqlite, "db3")
     };
-    open_files(
+    let (files, skipped): (Vec<PathBuf>, Vec<PathBuf>) =
+        candidates.into_iter().partition(|p| extension(p) == ext);
+    let mut source = open_files(
         dir,
         storage,
         Compression::None,
         &files,
         &Metadata::default(),
-    )
+    )?;
+    let names = |v: &[PathBuf]| -> String {
+        v.iter()
+            .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut warning = format!(
+        "no metadata.yaml: read as one rosbag2 from its {} .{ext} file(s) in name order ({})",
+        files.len(),
+        names(&files)
+    );
+    if !skipped.is_empty() {
+        warning.push_str(&format!("; not read: {}", names(&skipped)));
+    }
+    source.warnings.insert(0, warning);
+    Ok(source)
+}
+
+/// A path's extension, or "" (not UTF-8 or none).
+fn extension(p: &Path) -> &str {
+    p.extension().and_then(|e| e.to_str()).unwrap_or("")
 }
 
 fn resolve_file(dir: &Path, rel: &str) -> Result<PathBuf> {
