@@ -116,6 +116,11 @@ pub fn open(path: &Path) -> Result<Box<dyn MessageSource>> {
     }))
 }
 
+/// A path's extension, or "" (none, or not UTF-8).
+pub(crate) fn extension(p: &Path) -> &str {
+    p.extension().and_then(|e| e.to_str()).unwrap_or("")
+}
+
 enum Kind {
     Mcap,
     Ros1,
@@ -137,7 +142,7 @@ fn sniff(path: &Path) -> Result<Kind> {
     if head.starts_with(b"SQLite format 3") {
         return Ok(Kind::Sqlite);
     }
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    let ext = extension(path);
     Err(bag_err(
         path,
         format!(

@@ -7,7 +7,7 @@
 
 use super::merge::{Block, BlockLoader};
 use super::topics::TopicTable;
-use super::{BlockSource, Encoding, RawMessage, bag_err};
+use super::{BlockSource, Encoding, RawMessage, bag_err, extension};
 use crate::error::{Error, Result};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -101,6 +101,7 @@ pub fn open_dir(dir: &Path) -> Result<BlockSource> {
         .map(|p| resolve_file(dir, p))
         .collect::<Result<Vec<_>>>()?;
     let mut source = open_files(dir, storage, compression, &files, &meta)?;
+    // (the listed order is the bag's; the digest's is by name)
     source.files.push(meta_path);
     source.files.sort();
     source.files.dedup();
@@ -156,11 +157,6 @@ fn open_dir_without_metadata(dir: &Path) -> Result<BlockSource> {
     }
     source.warnings.insert(0, warning);
     Ok(source)
-}
-
-/// A path's extension, or "" (not UTF-8 or none).
-fn extension(p: &Path) -> &str {
-    p.extension().and_then(|e| e.to_str()).unwrap_or("")
 }
 
 fn resolve_file(dir: &Path, rel: &str) -> Result<PathBuf> {
@@ -265,8 +261,6 @@ fn open_files(
         Storage::Sqlite => "rosbag2 (sqlite3)",
         Storage::Mcap => "rosbag2 (mcap)",
     };
-    let mut parts = files.to_vec();
-    parts.sort();
     Ok(BlockSource {
         path: dir.to_path_buf(),
         format: format.into(),
@@ -274,7 +268,7 @@ fn open_files(
         warnings,
         blocks,
         file: None,
-        files: parts,
+        files: files.to_vec(),
     })
 }
 
