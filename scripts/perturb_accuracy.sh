@@ -12,17 +12,14 @@
 # SIM (default data/sim) with <s>.bag or <s>.mcap, rig.toml and gt.tum.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+. scripts/scenario_bag.sh
 bin=$1; variant=$2; leaves=$3; shift 3
 sim=${SIM:-data/sim}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 for s in "$@"; do
   d=$sim/$s
-  bag=
-  for f in "$d/$s.bag" "$d/$s.mcap"; do
-    if [ -f "$f" ]; then bag=$f; break; fi
-  done
-  [ -n "$bag" ] || { echo "$s: no $d/$s.bag or .mcap" >&2; exit 2; }
+  bag=$(scenario_bag "$d" "$s") || exit 2
   sum=0; n=0
   for leaf in $leaves; do
     cfg=$tmp/cfg.toml; : > "$cfg"
