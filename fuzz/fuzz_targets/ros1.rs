@@ -2,7 +2,6 @@
 //! reader of pose topics (`mmslam eval --bag`) on every topic of the bag.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use mmslam::bag::MessageSource;
 
 fuzz_target!(|data: &[u8]| {
     let path = mmslam_fuzz::temp_file("input.bag", data);
