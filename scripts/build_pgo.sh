@@ -32,18 +32,15 @@ if [ ! -x "$profdata" ]; then
   exit 2
 fi
 
-bag_of() {  # dir -> its .bag or .mcap (named after the folder, else the first one)
-  local d=$1 n
-  n=$(basename "$d")
-  for f in "$d/$n.bag" "$d/$n.mcap" "$d"/*.bag "$d"/*.mcap; do
-    [ -f "$f" ] && { echo "$f"; return; }
-  done
-  echo "build_pgo: no .bag or .mcap in $d" >&2
-  return 1
-}
+. scripts/scenario_bag.sh
+bags=()   # one per dir: <name>.bag or <name>.mcap as for the scenario scripts, else the first
 for d in "${dirs[@]}"; do
-  bag_of "$d" > /dev/null
+  [ -d "$d" ] || { echo "build_pgo: no folder $d" >&2; exit 2; }
+  bag=$(scenario_bag "$d" "$(basename "$d")" 2> /dev/null) \
+    || bag=$(find "$d" -maxdepth 1 \( -name '*.bag' -o -name '*.mcap' \) | sort | head -n 1)
+  [ -n "$bag" ] || { echo "build_pgo: no .bag or .mcap in $d" >&2; exit 2; }
   [ -f "$d/rig.toml" ] || { echo "build_pgo: no rig.toml in $d" >&2; exit 2; }
+  bags+=("$bag")
 done
 
 work="$root/target/pgo-profiles"
@@ -53,8 +50,8 @@ RUSTFLAGS="-Cprofile-generate=$work/raw" CARGO_TARGET_DIR="$root/target/pgo-gen"
   cargo build --profile release-lto -q -p mmslam-cli --features mmslam/bundled-sqlite
 # The build scripts were instrumented too and left profiles behind: keep only the runs'.
 rm -f "$work"/raw/*.profraw
-for d in "${dirs[@]}"; do
-  bag=$(bag_of "$d")
+for i in "${!dirs[@]}"; do
+  d=${dirs[$i]} bag=${bags[$i]}
   echo "build_pgo: training run on $bag" >&2
   config=()
   [ -f "$d/mmslam.toml" ] && config=(--config "$d/mmslam.toml")
