@@ -2,8 +2,9 @@
 //! and a merged VLP-16 + Livox frame (features extracted from ~28k + ~24k rays).
 //! `cargo bench --bench scan_to_map`.
 //!
-//! Also compares the kd-tree the local map uses against a voxel hash (bounded points per voxel,
-//! 27-cell search) written here only for the measurement.
+//! Also compares the kd-tree the local map uses (`spatial::knn`) against kiddo's and a voxel
+//! hash (bounded points per voxel, 27-cell search) written here only for the measurement.
+#![allow(clippy::expect_used)] // benches may panic on a broken fixture
 
 #[path = "../tests/synthetic_scene/mod.rs"]
 mod common;
@@ -230,6 +231,37 @@ fn kdtree_5k_knn5_in_200k(bencher: divan::Bencher) {
             s += out.last().map_or(0.0, |n| n.dist2);
         }
         s
+    });
+}
+
+/// The same queries with kiddo's `ImmutableKdTree` (the index before the twenty-eighth
+/// session), for comparison with `kdtree_5k_knn5_in_200k`.
+#[divan::bench(sample_count = 10)]
+fn kiddo_5k_knn5_in_200k(bencher: divan::Bencher) {
+    use kiddo::{ImmutableKdTree, SquaredEuclidean};
+    let tree: ImmutableKdTree<f64, 3> =
+        ImmutableKdTree::new_from_slice(&map_points()).expect("a tree");
+    let qs = queries();
+    bencher.bench(|| {
+        let mut s = 0.0;
+        for q in &qs {
+            let found = tree
+                .query(q)
+                .nearest_n::<SquaredEuclidean<f64>>(std::num::NonZeroUsize::MIN.saturating_add(4))
+                .execute();
+            s += found.last().map_or(0.0, |n| n.distance);
+        }
+        s
+    });
+}
+
+#[divan::bench(sample_count = 10)]
+fn kiddo_build_200k(bencher: divan::Bencher) {
+    let pts = map_points();
+    bencher.bench(|| {
+        kiddo::ImmutableKdTree::<f64, 3>::new_from_slice(divan::black_box(&pts))
+            .map(|t| t.size())
+            .unwrap_or(0)
     });
 }
 

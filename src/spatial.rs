@@ -5,11 +5,11 @@
 //! same inputs give the same neighbours; voxel downsampling sorts voxel keys before emitting, so
 //! hash-map iteration order never reaches results.
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
-use std::num::NonZeroUsize;
+
+pub mod knn;
 
 /// Voxel downsampling of at least this many points runs on all threads (the same result).
 const PARALLEL_MIN_POINTS: usize = 50_000;
@@ -25,52 +25,32 @@ pub struct Neighbour {
     pub dist2: f64,
 }
 
-/// Immutable kd-tree over 3D points (kiddo), rebuilt whenever the point set changes.
+/// Exact kNN index over 3D points ([`knn::KdTree`]), rebuilt whenever the point set changes.
 pub struct KnnIndex {
-    tree: Option<ImmutableKdTree<f64, 3>>,
-    len: usize,
+    tree: knn::KdTree,
 }
 
 impl KnnIndex {
     /// Builds the index; non-finite points must have been removed by the caller.
     pub fn new(points: &[[f64; 3]]) -> KnnIndex {
-        let tree = if points.is_empty() {
-            None
-        } else {
-            ImmutableKdTree::new_from_slice(points).ok()
-        };
         KnnIndex {
-            tree,
-            len: points.len(),
+            tree: knn::KdTree::new(points),
         }
     }
 
     /// Number of indexed points.
     pub fn len(&self) -> usize {
-        self.len
+        self.tree.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.len == 0
+        self.tree.is_empty()
     }
 
-    /// Up to `k` nearest neighbours of `q` within `max_dist2` (squared, inclusive), nearest
-    /// first, into `out` (cleared first): the neighbours of [`Self::nearest`] that are that
-    /// close, with the bound pruning the search.
+    /// Up to `k` nearest neighbours of `q` within `max_dist2`
+    /// (squared, inclusive), ordered by (distance, index), into `out` (cleared first).
     pub fn nearest_within(&self, q: &[f64; 3], k: usize, max_dist2: f64, out: &mut Vec<Neighbour>) {
-        out.clear();
-        let (Some(tree), Some(k)) = (&self.tree, NonZeroUsize::new(k)) else {
-            return;
-        };
-        let found = tree
-            .query(q)
-            .nearest_n::<SquaredEuclidean<f64>>(k)
-            .within(max_dist2)
-            .execute();
-        out.extend(found.into_iter().map(|n| Neighbour {
-            index: n.item as usize,
-            dist2: n.distance,
-        }));
+        self.tree.nearest_within(q, k, max_dist2, out);
     }
 
     /// Up to `k` nearest neighbours of `q`, nearest first, into `out` (cleared first).

@@ -1,23 +1,17 @@
-//! A 3-D kNN / radius index: `kiddo::ImmutableKdTree<f64, 3>` plus the points it was built from.
-//!
-//! Distances are squared (kiddo's `SquaredEuclidean`). Results are sorted by (distance, index),
-//! so equal-distance ties never depend on kiddo's traversal order.
+//! A 3-D kNN index for registration: the exact kd-tree of [`crate::spatial::knn`] plus the
+//! points it was built from. Distances are squared; results are sorted by (distance, index),
+//! so equal-distance ties never depend on the traversal.
 
 use crate::error::{Error, Result};
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use crate::spatial::{Neighbour, knn};
 use nalgebra::Vector3;
-use std::num::NonZero;
 
 /// One neighbour: index into the points the tree was built from, squared distance in m^2.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Neighbor {
-    pub index: usize,
-    pub dist2: f64,
-}
+pub type Neighbor = Neighbour;
 
 /// An immutable kd-tree over a point set.
 pub struct KdTree {
-    tree: ImmutableKdTree<f64, 3>,
+    tree: knn::KdTree,
     points: Vec<Vector3<f64>>,
 }
 
@@ -31,10 +25,8 @@ impl KdTree {
             )));
         }
         let arr: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        let tree = ImmutableKdTree::new_from_slice(&arr)
-            .map_err(|e| Error::Input(format!("kd-tree construction failed: {e:?}")))?;
         Ok(Self {
-            tree,
+            tree: knn::KdTree::new(&arr),
             points: points.to_vec(),
         })
     }
@@ -44,75 +36,18 @@ impl KdTree {
         &self.points
     }
 
-    /// The nearest point, if any.
+    /// The nearest point, if any (the smallest index among equally near ones).
     pub fn nearest(&self, q: &Vector3<f64>) -> Option<Neighbor> {
-        let r = self
-            .tree
-            .query(&[q.x, q.y, q.z])
-            .nearest_one::<SquaredEuclidean<f64>>()
-            .execute();
-        let index = r.item as usize;
-        (index < self.points.len()).then_some(Neighbor {
-            index,
-            dist2: r.distance,
-        })
+        self.tree.nearest(&[q.x, q.y, q.z])
     }
 
     /// The `k` nearest points (fewer when the set is smaller), sorted by (distance, index).
     pub fn knn(&self, q: &Vector3<f64>, k: usize) -> Vec<Neighbor> {
-        let Some(k) = NonZero::new(k) else {
-            return Vec::new();
-        };
-        let r = self
-            .tree
-            .query(&[q.x, q.y, q.z])
-            .nearest_n::<SquaredEuclidean<f64>>(k)
-            .execute();
-        sorted(r.into_iter().map(|n| (n.item, n.distance)))
+        let mut out = Vec::with_capacity(k.min(self.points.len()));
+        self.tree
+            .nearest_within(&[q.x, q.y, q.z], k, f64::INFINITY, &mut out);
+        out
     }
-
-    /// All points within `radius_m` (inclusive), sorted by (distance, index).
-    pub fn radius(&self, q: &Vector3<f64>, radius_m: f64) -> Vec<Neighbor> {
-        let r = self
-            .tree
-            .query(&[q.x, q.y, q.z])
-            .within::<SquaredEuclidean<f64>>(radius_m * radius_m)
-            .execute();
-        sorted(r.into_iter().map(|n| (n.item, n.distance)))
-    }
-
-    /// All points within `radius_m` (inclusive) in kiddo's traversal order: deterministic for a
-    /// given tree and query, but not sorted. For sums over a neighbourhood, where the order
-    /// only matters to rounding (sorting was a third of the map-quality measure's time).
-    pub fn radius_unsorted(&self, q: &Vector3<f64>, radius_m: f64) -> Vec<Neighbor> {
-        let r = self
-            .tree
-            .query(&[q.x, q.y, q.z])
-            .within::<SquaredEuclidean<f64>>(radius_m * radius_m)
-            .unsorted()
-            .execute();
-        neighbors(r.into_iter().map(|n| (n.item, n.distance)))
-    }
-}
-
-fn neighbors(it: impl Iterator<Item = (u32, f64)>) -> Vec<Neighbor> {
-    it.map(|(i, d)| Neighbor {
-        index: i as usize,
-        dist2: d,
-    })
-    .collect()
-}
-
-fn sorted(it: impl Iterator<Item = (u32, f64)>) -> Vec<Neighbor> {
-    let mut v = neighbors(it);
-    let order =
-        |a: &Neighbor, b: &Neighbor| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index));
-    // kiddo's kNN results come nearest first already; sort only when a tie (or a radius
-    // query's unordered result) needs it.
-    if !v.is_sorted_by(|a, b| order(a, b).is_le()) {
-        v.sort_by(order);
-    }
-    v
 }
 
 #[cfg(test)]
@@ -133,7 +68,6 @@ mod tests {
         let idx: Vec<usize> = n.iter().map(|x| x.index).collect();
         assert_eq!(idx, vec![44, 45, 54, 55]);
         assert!((n[0].dist2 - 0.5).abs() < 1e-12);
-        assert_eq!(t.radius(&Vector3::new(0.0, 0.0, 0.0), 1.0).len(), 3);
         assert_eq!(t.nearest(&Vector3::new(9.2, 0.1, 0.0)).unwrap().index, 90);
         assert!(KdTree::new(&[]).is_err());
     }

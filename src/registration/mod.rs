@@ -1,7 +1,7 @@
 //! Point-cloud registration shared by calibration, odometry and loop closure.
 //!
 //! - [`voxel`]: deterministic voxel downsampling (centroid per voxel, sorted by voxel key);
-//! - [`kdtree`]: a kNN / radius index over `kiddo` with ties broken by index;
+//! - [`kdtree`]: a kNN index (`spatial::knn`) with ties broken by index;
 //! - [`covariance`]: per-point covariances from k neighbours with GICP plane regularization;
 //! - [`gicp`]: Generalized-ICP (Segal et al. 2009) by Levenberg-Marquardt on SE(3), coarse to fine;
 //! - [`point_to_plane`]: plain point-to-plane ICP on the same optimizer.
