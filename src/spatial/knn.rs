@@ -104,7 +104,7 @@ impl KdTree {
             return;
         };
         let mid = lo + (hi - lo) / 2;
-        let d = q[split.axis as usize] - split.value;
+        let d = q[usize::from(split.axis).min(2)] - split.value;
         let (near, far) = if d < 0.0 {
             ((2 * node + 1, lo, mid), (2 * node + 2, mid, hi))
         } else {
@@ -314,6 +314,23 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn non_finite_points_and_queries_do_not_panic() {
+        let mut pts = cloud(300);
+        for i in (0..300).step_by(7) {
+            pts[i] = [f64::NAN, f64::INFINITY, 1.0];
+        }
+        let tree = KdTree::new(&pts);
+        let mut out = Vec::new();
+        for q in cloud(50) {
+            tree.nearest_within(&q, 5, f64::INFINITY, &mut out);
+            assert!(out.iter().all(|n| n.dist2.is_finite()), "{out:?}");
+        }
+        tree.nearest_within(&[f64::NAN, 0.0, 0.0], 5, f64::INFINITY, &mut out);
+        assert!(out.is_empty());
+        assert_eq!(tree.nearest(&[f64::NAN, 0.0, 0.0]), None);
     }
 
     #[test]
