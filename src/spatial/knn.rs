@@ -177,17 +177,26 @@ impl Collector for Best<'_> {
     }
 
     fn offer(&mut self, dist2: f64, index: u32) {
-        let index = index as usize;
-        let after = |n: &Neighbour| (n.dist2, n.index) > (dist2, index);
-        let mut at = self.found.len();
+        let new = Neighbour {
+            index: index as usize,
+            dist2,
+        };
+        let after = |n: &Neighbour| (n.dist2, n.index) > (new.dist2, new.index);
+        // the new pair goes in at the end (the last one dropped when full), then moves down
+        // past the pairs after it: an insertion sort step, no `memmove` for a handful
+        if self.found.len() < self.k {
+            self.found.push(new);
+        } else {
+            match self.found.last_mut() {
+                Some(last) if after(last) => *last = new,
+                _ => return,
+            }
+        }
+        let mut at = self.found.len() - 1;
         while at > 0 && self.found.get(at - 1).is_some_and(after) {
+            self.found.swap(at - 1, at);
             at -= 1;
         }
-        if at >= self.k {
-            return;
-        }
-        self.found.insert(at, Neighbour { index, dist2 });
-        self.found.truncate(self.k);
     }
 }
 
