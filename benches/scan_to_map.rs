@@ -242,12 +242,13 @@ fn kiddo_5k_knn5_in_200k(bencher: divan::Bencher) {
     let tree: ImmutableKdTree<f64, 3> =
         ImmutableKdTree::new_from_slice(&map_points()).expect("a tree");
     let qs = queries();
+    let k = std::num::NonZeroUsize::new(5).expect("5 is not zero");
     bencher.bench(|| {
         let mut s = 0.0;
         for q in &qs {
             let found = tree
                 .query(q)
-                .nearest_n::<SquaredEuclidean<f64>>(std::num::NonZeroUsize::MIN.saturating_add(4))
+                .nearest_n::<SquaredEuclidean<f64>>(k)
                 .execute();
             s += found.last().map_or(0.0, |n| n.distance);
         }

@@ -47,8 +47,8 @@ impl KnnIndex {
         self.tree.is_empty()
     }
 
-    /// Up to `k` nearest neighbours of `q` within `max_dist2`
-    /// (squared, inclusive), ordered by (distance, index), into `out` (cleared first).
+    /// Up to `k` nearest neighbours of `q` within `max_dist2` (squared, inclusive), ordered by
+    /// (distance, index), into `out` (cleared first).
     pub fn nearest_within(&self, q: &[f64; 3], k: usize, max_dist2: f64, out: &mut Vec<Neighbour>) {
         self.tree.nearest_within(q, k, max_dist2, out);
     }

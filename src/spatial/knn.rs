@@ -111,7 +111,8 @@ impl KdTree {
             ((2 * node + 2, mid, hi), (2 * node + 1, lo, mid))
         };
         self.search(q, near.0, near.1, near.2, best);
-        // `>`: a point on the far side as far as the bound may still win its tie by index
+        // `<=`, not `<`: a point on the far side exactly at the bound may still win its tie
+        // by index
         if d * d <= best.bound() {
             self.search(q, far.0, far.1, far.2, best);
         }
