@@ -227,7 +227,7 @@ fn kdtree_5k_knn5_in_200k(bencher: divan::Bencher) {
         let mut out: Vec<Neighbour> = Vec::new();
         let mut s = 0.0;
         for q in &qs {
-            idx.nearest(q, 5, &mut out);
+            idx.nearest_within(q, 5, f64::INFINITY, &mut out);
             s += out.last().map_or(0.0, |n| n.dist2);
         }
         s

@@ -25,39 +25,8 @@ pub struct Neighbour {
     pub dist2: f64,
 }
 
-/// Exact kNN index over 3D points ([`knn::KdTree`]), rebuilt whenever the point set changes.
-pub struct KnnIndex {
-    tree: knn::KdTree,
-}
-
-impl KnnIndex {
-    /// Builds the index; non-finite points must have been removed by the caller.
-    pub fn new(points: &[[f64; 3]]) -> KnnIndex {
-        KnnIndex {
-            tree: knn::KdTree::new(points),
-        }
-    }
-
-    /// Number of indexed points.
-    pub fn len(&self) -> usize {
-        self.tree.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.tree.is_empty()
-    }
-
-    /// Up to `k` nearest neighbours of `q` within `max_dist2` (squared, inclusive), ordered by
-    /// (distance, index), into `out` (cleared first).
-    pub fn nearest_within(&self, q: &[f64; 3], k: usize, max_dist2: f64, out: &mut Vec<Neighbour>) {
-        self.tree.nearest_within(q, k, max_dist2, out);
-    }
-
-    /// Up to `k` nearest neighbours of `q`, nearest first, into `out` (cleared first).
-    pub fn nearest(&self, q: &[f64; 3], k: usize, out: &mut Vec<Neighbour>) {
-        self.nearest_within(q, k, f64::INFINITY, out);
-    }
-}
+/// The local map's exact kNN index ([`knn::KdTree`]), rebuilt whenever the point set changes.
+pub use knn::KdTree as KnnIndex;
 
 /// Mean and scatter (covariance) eigen-decomposition of a small point set.
 #[derive(Clone, Copy, Debug)]
@@ -555,7 +524,7 @@ mod tests {
         let pts: Vec<[f64; 3]> = (0..100).map(|i| [i as f64, 0.0, 0.0]).collect();
         let idx = KnnIndex::new(&pts);
         let mut out = Vec::new();
-        idx.nearest(&[10.2, 0.0, 0.0], 3, &mut out);
+        idx.nearest_within(&[10.2, 0.0, 0.0], 3, f64::INFINITY, &mut out);
         let got: Vec<usize> = out.iter().map(|n| n.index).collect();
         assert_eq!(got, vec![10, 11, 9]);
         assert!((out[0].dist2 - 0.04).abs() < 1e-12);
