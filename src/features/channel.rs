@@ -58,36 +58,82 @@ pub(crate) struct ChannelPt {
     pub src: usize,
 }
 
-/// What the analysis found for one point of a channel.
-#[derive(Clone, Copy, Debug, Default)]
+/// What the analysis found for one point of a channel (kept small: one per input point, read
+/// again by the solid-state 3D tests and the per-sector selection).
+#[derive(Clone, Copy, Debug)]
 pub(crate) struct PointEval {
-    /// Full window inside a continuous segment, not grazing, not occluded.
-    pub usable: bool,
-    pub grazing: bool,
-    pub occluded: bool,
     /// `l2 / l1` of the centred window (the bend).
     pub bend: f64,
-    /// Edge label (line or break), if any.
-    pub label: Option<FeatureLabel>,
     /// Plane score (smaller = flatter) if the point is a plane: along a channel the centred
     /// window's spread ratio ([`Window::spread_ratio`]), in 3D (solid-state) `l3 / l2` of the
     /// block. Only a sector with more planes than its cap ranks them.
     pub plane_score: Option<f64>,
-    /// Neighbours used on each side (adapted to the point spacing).
-    pub half: usize,
-    /// The edge's position between the samples, if it was refined (see [`corner_point`] and
-    /// [`break_point`]); the sample itself otherwise.
-    pub refined: Option<Vector3<f64>>,
     /// 1-sigma uncertainty of an edge's position along the channel from the sampling (m):
     /// the edge is somewhere in a gap of one spacing `s` (`s / sqrt(12)` about its refined
     /// position, `s / sqrt(3)` RMS about a raw break's sample); 0 for a refined line edge.
-    pub spread_m: f64,
+    /// Single precision, as the feature point carries it.
+    pub spread_m: f32,
+    /// Neighbours used on each side (adapted to the point spacing).
+    pub half: u32,
+    /// Where the edge's position between the samples is in [`ChannelEval::refined`], if it was
+    /// refined (see [`corner_point`] and [`break_point`]; [`NOT_REFINED`]: the sample itself).
+    refined: u32,
+    /// Full window inside a continuous segment, not grazing, not occluded.
+    pub usable: bool,
+    pub grazing: bool,
+    pub occluded: bool,
+    /// Edge label (line or break), if any.
+    pub label: Option<FeatureLabel>,
+}
+
+/// [`PointEval::refined`] of a point kept at its sample.
+const NOT_REFINED: u32 = u32::MAX;
+
+impl Default for PointEval {
+    fn default() -> Self {
+        PointEval {
+            bend: 0.0,
+            plane_score: None,
+            spread_m: 0.0,
+            half: 0,
+            refined: NOT_REFINED,
+            usable: false,
+            grazing: false,
+            occluded: false,
+            label: None,
+        }
+    }
 }
 
 impl PointEval {
-    /// A plane candidate of [`select`] (a plane that is not an edge).
-    fn is_plane(&self) -> bool {
-        self.label.is_none() && self.plane_score.is_some()
+    fn half(&self) -> usize {
+        self.half as usize
+    }
+}
+
+/// The analysis of one channel: a [`PointEval`] per point and the refined edge positions they
+/// refer to (few: only edges are refined, and only with `refine_edges`).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ChannelEval {
+    pub points: Vec<PointEval>,
+    refined: Vec<Vector3<f64>>,
+}
+
+impl ChannelEval {
+    /// The refined position of point `e`, if it has one.
+    pub(crate) fn refined(&self, e: &PointEval) -> Option<Vector3<f64>> {
+        self.refined.get(e.refined as usize).copied()
+    }
+}
+
+/// Stores a refined edge position in `refined`; what [`PointEval::refined`] holds for it.
+fn push_refined(refined: &mut Vec<Vector3<f64>>, at: Option<Vector3<f64>>) -> u32 {
+    match (at, u32::try_from(refined.len())) {
+        (Some(p), Ok(i)) if i != NOT_REFINED => {
+            refined.push(p);
+            i
+        }
+        _ => NOT_REFINED,
     }
 }
 
@@ -239,9 +285,9 @@ impl Fit {
 }
 
 /// Analyses one channel in time order; one [`PointEval`] per point.
-pub(crate) fn analyze(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<PointEval> {
+pub(crate) fn analyze(pts: &[ChannelPt], cfg: &ChannelConfig) -> ChannelEval {
     if pts.is_empty() {
-        return Vec::new();
+        return ChannelEval::default();
     }
     // steps[i]: from point i to i + 1, with its length
     let steps: Vec<(Step, f64)> = pts
@@ -254,17 +300,21 @@ pub(crate) fn analyze(pts: &[ChannelPt], cfg: &ChannelConfig) -> Vec<PointEval> 
     let seg = segment_ids(&steps);
     let mut ev: Vec<PointEval> = (0..pts.len())
         .map(|i| PointEval {
-            half: half_window(&steps, i, cfg),
+            half: u32::try_from(half_window(&steps, i, cfg)).unwrap_or(u32::MAX),
             ..Default::default()
         })
         .collect();
     let prefix = Prefix::new(pts);
-    mark_jumps(pts, &steps, &seg, &prefix, cfg, &mut ev);
+    let mut refined = Vec::new();
+    mark_jumps(pts, &steps, &seg, &prefix, cfg, &mut ev, &mut refined);
     for i in 0..pts.len() {
-        scatter_test(pts, &seg, &prefix, cfg, i, &mut ev);
+        scatter_test(pts, &seg, &prefix, cfg, i, &mut ev, &mut refined);
     }
     suppress_non_max_lines(&mut ev);
-    ev
+    ChannelEval {
+        points: ev,
+        refined,
+    }
 }
 
 /// Neighbours per side so that an arm spans about `arm_length_m` (a fixed point count would
@@ -336,6 +386,7 @@ fn mark_jumps(
     prefix: &Prefix,
     cfg: &ChannelConfig,
     ev: &mut [PointEval],
+    refined: &mut Vec<Vector3<f64>>,
 ) {
     for (i, pair) in pts.windows(2).enumerate() {
         let [a, b] = pair else { continue };
@@ -349,19 +400,19 @@ fn mark_jumps(
             (i + 1, i, false)
         };
         mark_occluded(seg, far, !dir_back, cfg.occlusion_margin, ev);
-        let half = ev.get(near).map_or(cfg.min_half_window, |e| e.half);
+        let half = ev.get(near).map_or(cfg.min_half_window, PointEval::half);
         if let Some(arm) = arm_range(seg, near, half, dir_back)
             && arm_is_clean(pts, prefix, arm, near, cfg)
             && let Some(e) = ev.get_mut(near)
         {
             e.label = Some(FeatureLabel::Break);
             let s = arm_spacing(pts, arm);
-            e.spread_m = s / 12f64.sqrt();
+            e.spread_m = (s / 12f64.sqrt()) as f32;
             if cfg.refine_breaks {
-                e.refined = break_point(pts, prefix, arm, near);
+                e.refined = push_refined(refined, break_point(pts, prefix, arm, near));
             }
-            if e.refined.is_none() {
-                e.spread_m = s / 3f64.sqrt();
+            if e.refined == NOT_REFINED {
+                e.spread_m = (s / 3f64.sqrt()) as f32;
             }
         }
     }
@@ -457,8 +508,9 @@ fn scatter_test(
     cfg: &ChannelConfig,
     i: usize,
     ev: &mut [PointEval],
+    refined: &mut Vec<Vector3<f64>>,
 ) {
-    let Some(k) = ev.get(i).map(|e| e.half) else {
+    let Some(k) = ev.get(i).map(PointEval::half) else {
         return;
     };
     let (Some(left), Some(right)) = (arm_range(seg, i, k, true), arm_range(seg, i, k, false))
@@ -506,10 +558,10 @@ fn scatter_test(
     if bent && is_corner(pts, prefix, left, right, i, cfg) {
         e.label = Some(FeatureLabel::Line);
         if cfg.refine_lines {
-            e.refined = corner_point(pts, prefix, left, right, i);
+            e.refined = push_refined(refined, corner_point(pts, prefix, left, right, i));
         }
-        if e.refined.is_none() {
-            e.spread_m = arm_spacing(pts, (left.0, right.1)) / 12f64.sqrt();
+        if e.refined == NOT_REFINED {
+            e.spread_m = (arm_spacing(pts, (left.0, right.1)) / 12f64.sqrt()) as f32;
         }
     } else if fit.is_straight(cfg.plane_max_ratio, STRAIGHT_SIGMAS * cfg.noise_m) {
         e.plane_score = Some(window.spread_ratio());
@@ -618,8 +670,8 @@ fn suppress_non_max_lines(ev: &mut [PointEval]) {
             let Some(e) = ev.get(i).filter(|e| is_line(e)) else {
                 return false;
             };
-            let lo = i.saturating_sub(e.half);
-            let hi = (i + e.half).min(ev.len().saturating_sub(1));
+            let lo = i.saturating_sub(e.half());
+            let hi = i.saturating_add(e.half()).min(ev.len().saturating_sub(1));
             (lo..=hi).all(|j| {
                 ev.get(j)
                     .is_none_or(|o| !is_line(o) || o.bend < e.bend || (o.bend == e.bend && j >= i))
@@ -679,28 +731,23 @@ fn select_sector(
         planes_copy,
     } = c;
     let sector = ev.get(lo..hi).unwrap_or(&[]);
-    // Breaks first (rank 0), then lines by decreasing bend; ties by index.
+    // One pass: edges (breaks rank 0, then lines by decreasing bend; ties by index) and the
+    // planes that are not edges.
     e.clear();
-    e.extend(sector.iter().enumerate().filter_map(|(j, p)| {
-        p.label
-            .filter(|&l| cfg.use_breaks || l != FeatureLabel::Break)
-            .map(|l| {
-                let rank = u8::from(l != FeatureLabel::Break);
-                (rank, -p.bend, lo + j, l)
-            })
-    }));
+    p.clear();
+    for (j, pe) in sector.iter().enumerate() {
+        match (pe.label, pe.plane_score) {
+            (Some(l), _) if cfg.use_breaks || l != FeatureLabel::Break => {
+                e.push((u8::from(l != FeatureLabel::Break), -pe.bend, lo + j, l));
+            }
+            (None, Some(score)) => p.push((score, lo + j)),
+            _ => {}
+        }
+    }
     keep_best(e, cfg.max_edges_per_sector, edges_copy, |a, b| {
         a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2))
     });
     edges.extend(e.iter().map(|&(_, _, i, l)| (i, l)));
-    p.clear();
-    p.extend(
-        sector
-            .iter()
-            .enumerate()
-            .filter(|(_, p)| p.is_plane())
-            .filter_map(|(j, p)| p.plane_score.map(|s| (s, lo + j))),
-    );
     keep_best(p, cfg.max_planes_per_sector, planes_copy, |a, b| {
         a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
     });

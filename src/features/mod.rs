@@ -56,7 +56,7 @@ pub use label::FeatureLabel;
 use crate::calib::{LidarKind, SensorId};
 use crate::decode::LidarPoint;
 use crate::time::Stamp;
-use channel::{ChannelConfig, ChannelPt, PointEval};
+use channel::{ChannelConfig, ChannelEval, ChannelPt, PointEval};
 use moments::MomentGrid;
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -323,14 +323,33 @@ pub fn extract_features(
         LidarKind::SolidState => params.solid_state.channel(),
     };
     let channels = group_channels(points, &cfg);
-    let mut evals: Vec<Vec<PointEval>> = channels
-        .par_iter()
-        .map(|(_, pts)| channel::analyze(pts, &cfg))
-        .collect();
-    if kind == LidarKind::SolidState {
-        confirm_in_3d(&channels, &mut evals, &params.solid_state, &cfg);
-    }
+    let analyze = || -> Vec<ChannelEval> {
+        channels
+            .par_iter()
+            .map(|(_, pts)| channel::analyze(pts, &cfg))
+            .collect()
+    };
+    let evals = match kind {
+        LidarKind::Spinning => analyze(),
+        LidarKind::SolidState => {
+            // the sweep's 3D neighbourhood does not depend on the channel analysis: built
+            // alongside it
+            let (mut evals, grid) = rayon::join(analyze, || {
+                moment_grid(&channels, params.solid_state.cell_m)
+            });
+            confirm_in_3d(&channels, &mut evals, &grid, &params.solid_state, &cfg);
+            evals
+        }
+    };
     assemble(sensor, points, &channels, &evals, &cfg)
+}
+
+/// The voxel moments of every valid point of the sweep (`features::moments`).
+fn moment_grid(channels: &[(u16, Vec<ChannelPt>)], cell_m: f64) -> MomentGrid {
+    let all = channels
+        .iter()
+        .flat_map(|(_, pts)| pts.iter().map(|c| (&c.p, c.range)));
+    MomentGrid::new(all, cell_m)
 }
 
 /// Groups valid points by channel (ascending), each channel in time order (ties: input order).
@@ -376,22 +395,16 @@ fn group_channels(points: &[LidarPoint], cfg: &ChannelConfig) -> Vec<(u16, Vec<C
 /// Solid-state plane and line-edge decisions from a 3D neighbourhood over the whole sweep.
 fn confirm_in_3d(
     channels: &[(u16, Vec<ChannelPt>)],
-    evals: &mut [Vec<PointEval>],
+    evals: &mut [ChannelEval],
+    grid: &MomentGrid,
     params: &SolidStateParams,
     cfg: &ChannelConfig,
 ) {
-    let all = channels
-        .iter()
-        .flat_map(|(_, pts)| pts.iter().map(|c| (&c.p, c.range)));
-    let grid = MomentGrid::new(all, params.cell_m);
-    let nb = Neighbourhood {
-        grid: &grid,
-        params,
-    };
+    let nb = Neighbourhood { grid, params };
     channels
         .par_iter()
         .zip(evals.par_iter_mut())
-        .for_each(|((_, pts), ev)| nb.channel(pts, ev, cfg));
+        .for_each(|((_, pts), ev)| nb.channel(pts, &mut ev.points, cfg));
 }
 
 /// Plane-block eigenvalues already computed for one channel, by (band, first cell).
@@ -471,7 +484,7 @@ fn assemble(
     sensor: SensorId,
     points: &[LidarPoint],
     channels: &[(u16, Vec<ChannelPt>)],
-    evals: &[Vec<PointEval>],
+    evals: &[ChannelEval],
     cfg: &ChannelConfig,
 ) -> FeatureSet {
     let mut set = FeatureSet {
@@ -485,15 +498,20 @@ fn assemble(
         },
     };
     // every channel's selection first, so the sweep's feature vectors are sized once
-    let selected: Vec<_> = evals.iter().map(|ev| channel::select(ev, cfg)).collect();
+    let selected: Vec<_> = evals
+        .iter()
+        .map(|ev| channel::select(&ev.points, cfg))
+        .collect();
     set.edges
         .reserve(selected.iter().map(|(e, _)| e.len()).sum());
     set.planes
         .reserve(selected.iter().map(|(_, p)| p.len()).sum());
     for (((ring, pts), ev), (edges, planes)) in channels.iter().zip(evals).zip(selected) {
         set.stats.valid_points += pts.len();
-        set.stats.grazing_points += ev.iter().filter(|e| e.grazing).count();
-        set.stats.occluded_points += ev.iter().filter(|e| e.occluded).count();
+        for e in &ev.points {
+            set.stats.grazing_points += usize::from(e.grazing);
+            set.stats.occluded_points += usize::from(e.occluded);
+        }
         let make = |i: usize, label| feature_point(sensor, *ring, points, pts, ev, i, label);
         set.edges
             .extend(edges.into_iter().filter_map(|(i, l)| make(i, l)));
@@ -517,15 +535,15 @@ fn feature_point(
     ring: u16,
     points: &[LidarPoint],
     pts: &[ChannelPt],
-    ev: &[PointEval],
+    ev: &ChannelEval,
     i: usize,
     label: FeatureLabel,
 ) -> Option<FeaturePoint> {
     let c = pts.get(i)?;
     let lp = points.get(c.src)?;
-    let e = ev.get(i)?;
+    let e = ev.points.get(i)?;
     Some(FeaturePoint {
-        xyz: e.refined.unwrap_or(c.p),
+        xyz: ev.refined(e).unwrap_or(c.p),
         t: lp.t,
         intensity: lp.intensity,
         sensor,
@@ -534,7 +552,7 @@ fn feature_point(
         spread_m: if label == FeatureLabel::Plane {
             0.0
         } else {
-            e.spread_m as f32
+            e.spread_m
         },
     })
 }
