@@ -352,7 +352,12 @@ fn moment_grid(channels: &[(u16, Vec<ChannelPt>)], cell_m: f64) -> MomentGrid {
     MomentGrid::new(all, cell_m)
 }
 
+/// Points per part of [`group_channels`]'s parallel pass.
+const GROUP_CHUNK: usize = 4096;
+
 /// Groups valid points by channel (ascending), each channel in time order (ties: input order).
+/// Fixed-size parts of the input are grouped in parallel and each channel's parts joined in
+/// input order: the same channels whatever the thread count.
 fn group_channels(points: &[LidarPoint], cfg: &ChannelConfig) -> Vec<(u16, Vec<ChannelPt>)> {
     let valid = |lp: &LidarPoint| {
         let p = lp.position();
@@ -366,28 +371,46 @@ fn group_channels(points: &[LidarPoint], cfg: &ChannelConfig) -> Vec<(u16, Vec<C
         .map(|lp| usize::from(lp.ring) + 1)
         .max()
         .unwrap_or(0);
-    let mut counts = vec![0usize; slots];
-    for lp in points {
-        if let Some(c) = counts.get_mut(usize::from(lp.ring)) {
-            *c += 1;
-        }
-    }
-    let mut by_ring: Vec<Vec<ChannelPt>> = counts.iter().map(|&n| Vec::with_capacity(n)).collect();
-    for (src, lp) in points.iter().enumerate() {
-        if let (Some((p, range)), Some(ch)) = (valid(lp), by_ring.get_mut(usize::from(lp.ring))) {
-            ch.push(ChannelPt { p, range, src });
-        }
-    }
-    let time = |c: &ChannelPt| (points.get(c.src).map(|lp| lp.t), c.src);
-    by_ring
-        .into_iter()
+    let parts: Vec<Vec<Vec<ChannelPt>>> = points
+        .par_chunks(GROUP_CHUNK)
         .enumerate()
-        .filter(|(_, pts)| !pts.is_empty())
-        .map(|(ring, mut pts)| {
+        .map(|(part, chunk)| {
+            let mut counts = vec![0usize; slots];
+            for lp in chunk {
+                if let Some(c) = counts.get_mut(usize::from(lp.ring)) {
+                    *c += 1;
+                }
+            }
+            let mut by_ring: Vec<Vec<ChannelPt>> =
+                counts.iter().map(|&n| Vec::with_capacity(n)).collect();
+            for (j, lp) in chunk.iter().enumerate() {
+                if let (Some((p, range)), Some(ch)) =
+                    (valid(lp), by_ring.get_mut(usize::from(lp.ring)))
+                {
+                    let src = part * GROUP_CHUNK + j;
+                    ch.push(ChannelPt { p, range, src });
+                }
+            }
+            by_ring
+        })
+        .collect();
+    let time = |c: &ChannelPt| (points.get(c.src).map(|lp| lp.t), c.src);
+    (0..slots)
+        .into_par_iter()
+        .filter_map(|ring| {
+            let of_ring = || parts.iter().filter_map(move |p| p.get(ring));
+            let n: usize = of_ring().map(Vec::len).sum();
+            if n == 0 {
+                return None;
+            }
+            let mut pts = Vec::with_capacity(n);
+            for p in of_ring() {
+                pts.extend_from_slice(p);
+            }
             if !pts.is_sorted_by_key(time) {
                 pts.sort_by_key(time);
             }
-            (ring as u16, pts)
+            Some((ring as u16, pts))
         })
         .collect()
 }
@@ -497,33 +520,55 @@ fn assemble(
             ..Default::default()
         },
     };
-    // every channel's selection first, so the sweep's feature vectors are sized once
-    let selected: Vec<_> = evals
-        .iter()
-        .map(|ev| channel::select(&ev.points, cfg))
+    // Each channel's selection and feature points in parallel, then joined in channel order.
+    let per_channel: Vec<ChannelFeatures> = channels
+        .par_iter()
+        .zip(evals.par_iter())
+        .map(|((ring, pts), ev)| {
+            let (edges, planes) = channel::select(&ev.points, cfg);
+            let make = |i: usize, label| feature_point(sensor, *ring, points, pts, ev, i, label);
+            let mut out = ChannelFeatures {
+                edges: Vec::with_capacity(edges.len()),
+                planes: Vec::with_capacity(planes.len()),
+                grazing: 0,
+                occluded: 0,
+            };
+            out.edges
+                .extend(edges.into_iter().filter_map(|(i, l)| make(i, l)));
+            out.planes.extend(
+                planes
+                    .into_iter()
+                    .filter_map(|i| make(i, FeatureLabel::Plane)),
+            );
+            for e in &ev.points {
+                out.grazing += usize::from(e.grazing);
+                out.occluded += usize::from(e.occluded);
+            }
+            out
+        })
         .collect();
     set.edges
-        .reserve(selected.iter().map(|(e, _)| e.len()).sum());
+        .reserve(per_channel.iter().map(|c| c.edges.len()).sum());
     set.planes
-        .reserve(selected.iter().map(|(_, p)| p.len()).sum());
-    for (((ring, pts), ev), (edges, planes)) in channels.iter().zip(evals).zip(selected) {
+        .reserve(per_channel.iter().map(|c| c.planes.len()).sum());
+    for ((_, pts), c) in channels.iter().zip(&per_channel) {
         set.stats.valid_points += pts.len();
-        for e in &ev.points {
-            set.stats.grazing_points += usize::from(e.grazing);
-            set.stats.occluded_points += usize::from(e.occluded);
-        }
-        let make = |i: usize, label| feature_point(sensor, *ring, points, pts, ev, i, label);
-        set.edges
-            .extend(edges.into_iter().filter_map(|(i, l)| make(i, l)));
-        set.planes.extend(
-            planes
-                .into_iter()
-                .filter_map(|i| make(i, FeatureLabel::Plane)),
-        );
+        set.stats.grazing_points += c.grazing;
+        set.stats.occluded_points += c.occluded;
+        set.edges.extend_from_slice(&c.edges);
+        set.planes.extend_from_slice(&c.planes);
     }
     set.stats.lines = count(&set.edges, FeatureLabel::Line);
     set.stats.breaks = count(&set.edges, FeatureLabel::Break);
     set
+}
+
+/// One channel's share of a [`FeatureSet`].
+struct ChannelFeatures {
+    edges: Vec<FeaturePoint>,
+    planes: Vec<FeaturePoint>,
+    grazing: usize,
+    occluded: usize,
 }
 
 fn count(points: &[FeaturePoint], label: FeatureLabel) -> usize {
