@@ -432,7 +432,9 @@ fn linearize(
     caches: &mut Caches,
 ) -> Normal {
     let chunk = params.chunk_size.max(1);
-    let edge_parts: Vec<Normal> = frame
+    // Edges and planes in one parallel loop (one hand-over to the pool per iteration, not
+    // two), their chunks' sums collected in order: edges first, then planes.
+    let edge_parts = frame
         .edges
         .par_chunks(chunk)
         .zip(caches.edges.par_chunks_mut(chunk))
@@ -440,9 +442,8 @@ fn linearize(
             let term = |q: &Vector3<f64>, s: &mut Vec<Neighbour>| edge_term(map, q, max_d, s);
             let pts = c.iter().map(|p| p.xyz);
             accumulate(pts, cache, pose, max_d, term, gate, params)
-        })
-        .collect();
-    let plane_parts: Vec<Normal> = frame
+        });
+    let plane_parts = frame
         .planes
         .par_chunks(chunk)
         .zip(caches.planes.par_chunks_mut(chunk))
@@ -450,12 +451,9 @@ fn linearize(
             let term = |q: &Vector3<f64>, s: &mut Vec<Neighbour>| plane_term(map, q, max_d, s);
             let pts = c.iter().map(|p| p.xyz);
             accumulate(pts, cache, pose, max_d, term, gate, params)
-        })
-        .collect();
-    edge_parts
-        .iter()
-        .chain(&plane_parts)
-        .fold(Normal::zero(), |acc, n| acc.add(n))
+        });
+    let parts: Vec<Normal> = edge_parts.chain(plane_parts).collect();
+    parts.iter().fold(Normal::zero(), |acc, n| acc.add(n))
 }
 
 /// A correspondence: a line (`r = A (p_w - c)` with the projector `A = I - d d^T`, three

@@ -134,13 +134,14 @@ pub(crate) fn prepare_sweeps(
 }
 
 /// Moves every LiDAR's points of `sweep` by the body-frame motion `table` (each in its own
-/// LiDAR frame); also the back end's correction of a keyframe's lagged deskew.
+/// LiDAR frame); also the back end's correction of a keyframe's lagged deskew. The LiDARs in
+/// one parallel loop (one hand-over to the pool, not one per LiDAR); every point on its own.
 pub(super) fn deskew_sweep(sweep: &mut Sweep, rig: &Rig, table: &MotionTable) {
-    for sp in &mut sweep.lidars {
+    sweep.lidars.par_iter_mut().for_each(|sp| {
         if let Some(lidar) = rig.lidar(sp.sensor) {
             deskew_points(&mut sp.points, &lidar.body_from_lidar, table);
         }
-    }
+    });
 }
 
 /// Features of every LiDAR in its own frame (in parallel over LiDARs, collected in order).
