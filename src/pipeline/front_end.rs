@@ -107,13 +107,23 @@ pub(crate) fn prepare_sweeps(
             recent_imu.iter().skip(skip).flatten().copied().collect()
         };
         let table = model.deskew_table(&sweep, &earlier, &config.deskew)?;
-        deskew_sweep(&mut sweep, rig, &table);
-        report.timings.deskew_s += clock.lap();
-        let features = extract(rig, config, &sweep);
-        report.timings.features_s += clock.lap();
-        let frame = merge_features(&features, rig, sweep.end, &config.merge)?;
+        // On a worker of the pool, where the stages' parallel loops are forked instead of each
+        // handed over from this thread.
+        let (features, frame, [features_s, merge_s]) = rayon::scope(|_| {
+            let mut clock = Stopwatch::start();
+            deskew_sweep(&mut sweep, rig, &table);
+            clock.lap();
+            let features = extract(rig, config, &sweep);
+            let features_s = clock.lap();
+            let frame = merge_features(&features, rig, sweep.end, &config.merge);
+            (features, frame, [features_s, clock.lap()])
+        });
+        // (the deskew's share includes waiting for the worker)
+        report.timings.deskew_s += clock.lap() - features_s - merge_s;
+        report.timings.features_s += features_s;
+        let frame = frame?;
         report_bad_frames(&frame, rig, &mut report.reporter);
-        report.timings.merge_s += clock.lap();
+        report.timings.merge_s += merge_s + clock.lap();
         if lag > 0 {
             if recent_imu.len() == lag {
                 recent_imu.pop_front();

@@ -440,12 +440,11 @@ impl<'a> Pipeline<'a> {
         if self.local_map.is_empty() {
             return unmatched(prediction.world_from_body);
         }
-        scan_to_map(
-            frame,
-            &self.local_map,
-            &prediction.world_from_body,
-            &self.config.scan_to_map,
-        )
+        let (map, params) = (&self.local_map, &self.config.scan_to_map);
+        // On a worker of the pool: its iterations' parallel loops are then forked there, not
+        // each handed over from this thread (one hand-over per sweep instead of one per
+        // iteration).
+        rayon::scope(|_| scan_to_map(frame, map, &prediction.world_from_body, params))
     }
 
     /// Keyframe decision; a keyframe is refined in the sliding window (window mode). The
