@@ -189,9 +189,13 @@ fn estimate(
             progress(p.sweep.end.secs_since(a) / b.secs_since(a).max(1e-9));
         }
         // The front end deskews later sweeps from the state after this one (it may have
-        // stopped: ignored); `process` hands it over as soon as it is final.
-        let job = pipeline.process(p, reporter, |motion| {
-            let _ = states.send(motion.clone());
+        // stopped: ignored); `process` hands it over as soon as it is final. On a worker of
+        // the pool (nothing in it blocks: the state's channel is unbounded), where its stages'
+        // parallel loops are forked instead of each handed over from this thread.
+        let job = rayon::scope(|_| {
+            pipeline.process(p, reporter, |motion| {
+                let _ = states.send(motion.clone());
+            })
         })?;
         if let Some(job) = job
             && keyframes.send(job).is_err()
@@ -440,11 +444,12 @@ impl<'a> Pipeline<'a> {
         if self.local_map.is_empty() {
             return unmatched(prediction.world_from_body);
         }
-        let (map, params) = (&self.local_map, &self.config.scan_to_map);
-        // On a worker of the pool: its iterations' parallel loops are then forked there, not
-        // each handed over from this thread (one hand-over per sweep instead of one per
-        // iteration).
-        rayon::scope(|_| scan_to_map(frame, map, &prediction.world_from_body, params))
+        scan_to_map(
+            frame,
+            &self.local_map,
+            &prediction.world_from_body,
+            &self.config.scan_to_map,
+        )
     }
 
     /// Keyframe decision; a keyframe is refined in the sliding window (window mode). The
