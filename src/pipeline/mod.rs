@@ -10,6 +10,11 @@
 //! `back_end` (global map) with its `loops` thread (loop closure). Only the motion state flows
 //! back, to the front end, always the state after a fixed earlier sweep, and a rebuilt local
 //! map serves from a fixed sweep on: the outputs do not depend on how the threads interleave.
+//! The front end's and the estimator's per-sweep steps each run on a worker of the pool
+//! (`rayon::scope`), where their parallel loops are forked rather than each handed over from a
+//! thread outside the pool (about 20 us apiece here); the background threads' work stays off
+//! the workers' own stacks (there it delayed the sweep-to-sweep chain: docs/benchmarks.md,
+//! twenty-ninth session).
 
 mod back_end;
 mod front_end;
