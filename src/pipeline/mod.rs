@@ -229,11 +229,11 @@ struct PendingSweep {
     correction: Option<MotionTable>,
 }
 
-/// The result of a job given to `rayon::spawn`. On a worker of the pool (a run inside
-/// `ThreadPool::install`, the estimator then being the pool's only worker with one thread) it
-/// runs the pool's pending jobs meanwhile, the spawned one among them, instead of blocking the
-/// thread that may be the one to run it; elsewhere, or once nothing is left to run here (the
-/// job then runs on another worker), it blocks. `None` when the job died.
+/// The result of a job given to `rayon::spawn`. On a worker of the pool (where `estimate` runs
+/// each sweep's step, `rayon::scope`; with one thread the only worker) it runs the pool's
+/// pending jobs meanwhile, the spawned one among them, instead of blocking the thread that may
+/// be the one to run it; elsewhere, or once nothing is left to run here (the job then runs on
+/// another worker), it blocks. `None` when the job died.
 fn wait_in_pool<T>(result: &Receiver<T>) -> Option<T> {
     loop {
         match result.try_recv() {
