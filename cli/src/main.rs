@@ -5,6 +5,7 @@ mod cmd_calibrate;
 mod cmd_eval;
 mod cmd_run;
 mod cmd_topics;
+mod malloc;
 mod threads;
 
 use clap::Parser;
@@ -27,6 +28,7 @@ fn main() -> ExitCode {
         .without_time()
         .with_target(false)
         .init();
+    malloc::tune();
     match args::dispatch(cli) {
         Ok(code) => code,
         Err(err) => {

@@ -46,14 +46,30 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
             );
         }
     }
+    let mut step = Stopwatch::start();
     let cloud = output.map.render(None)?;
+    let render_s = step.lap();
     // The map files are written (one thread) while its quality is measured (the others).
     let (maps, quality) = rayon::join(
-        || write_map(dir, "map", &cloud),
-        || crate::eval::map_quality::map_quality(&cloud.positions, &ctx.config.map_quality),
+        || {
+            let mut clock = Stopwatch::start();
+            write_map(dir, "map", &cloud).map(|v| (v, clock.lap()))
+        },
+        || {
+            let mut clock = Stopwatch::start();
+            crate::eval::map_quality::map_quality(&cloud.positions, &ctx.config.map_quality)
+                .map(|v| (v, clock.lap()))
+        },
     );
-    written.extend(maps?);
-    let quality = quality?;
+    let (maps, write_s) = maps?;
+    let (quality, quality_s) = quality?;
+    tracing::debug!(
+        "output: map of {} points rendered in {render_s:.3} s; map files {write_s:.3} s beside \
+         map quality {quality_s:.3} s, {:.3} s together",
+        cloud.len(),
+        step.lap()
+    );
+    written.extend(maps);
     let report = dir.join("run.json");
     let mut doc = run_json(output, ctx, cloud.len())?;
     if output.map.params().per_sensor {
@@ -81,12 +97,17 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
 fn write_map(dir: &Path, stem: &str, cloud: &super::MapCloud) -> Result<Vec<PathBuf>> {
     let ply = dir.join(format!("{stem}.ply"));
     let laz = dir.join(format!("{stem}.laz"));
+    let timed = |write: &dyn Fn() -> Result<()>| {
+        let mut clock = Stopwatch::start();
+        write().map(|()| clock.lap())
+    };
     let (p, l) = rayon::join(
-        || super::ply::write(&ply, cloud),
-        || super::las::write(&laz, cloud),
+        || timed(&|| super::ply::write(&ply, cloud)),
+        || timed(&|| super::las::write(&laz, cloud)),
     );
-    p?;
-    l?;
+    // (errors first: the arguments of a disabled `debug!` are not evaluated)
+    let (ply_s, laz_s) = (p?, l?);
+    tracing::debug!("output: {stem}.ply {ply_s:.3} s beside {stem}.laz {laz_s:.3} s");
     Ok(vec![ply, laz])
 }
 
