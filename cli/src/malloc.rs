@@ -8,10 +8,12 @@
 //! memory again as new pages, each one a page fault, and on a virtual machine a dear one. Fixing
 //! the mmap threshold at 32 MiB (the dynamic threshold's own ceiling) and trimming only above
 //! 256 MiB of free heap keeps those buffers' pages mapped from sweep to sweep: on the simulator's
-//! office and hall bags the minor page faults fall by half to four fifths, the system time by
-//! about a third, the CPU time by 5-8 %, for 20-50 MB more peak RSS. Allocations above 32 MiB
-//! (the rendered map, its writers) still get their own mappings and go back to the kernel when
-//! freed, so the memory a long recording holds is unchanged.
+//! office and hall bags the minor page faults fall by four fifths and by half, the system time
+//! by a third and a fifth, the wall time by 6 % and 2 %, for 30-70 MB more peak RSS (alternating
+//! pairs; the 2.24 GB bag peaks at 567 MB). Allocations above 32 MiB (the rendered map, its
+//! writers) still get their own mappings and go back to the kernel when freed, and what a heap
+//! keeps is bounded by the sweep's own buffers: the peak still follows the map, not the length
+//! of the recording.
 //!
 //! A `GLIBC_TUNABLES` that sets any `glibc.malloc.` tunable wins: then nothing is changed.
 
