@@ -131,7 +131,9 @@ fn closed_form_eigen(centroid: Vector3<f64>, cov: Matrix3<f64>) -> Option<Scatte
 /// their coordinates and of their products, `[x, y, z, xx, xy, xz, yy, yz, zz]`: the form every
 /// moment-sum structure (channel windows, voxel cells, radius neighbourhoods) ends in.
 pub fn scatter_of_sums(n: f64, sums: [f64; 9]) -> Matrix3<f64> {
-    let [x, y, z, xx, xy, xz, yy, yz, zz] = sums.map(|v| v / n);
+    // one division, not nine: this runs for every point of every sweep
+    let inv_n = 1.0 / n;
+    let [x, y, z, xx, xy, xz, yy, yz, zz] = sums.map(|v| v * inv_n);
     let (sxy, sxz, syz) = (xy - x * y, xz - x * z, yz - y * z);
     Matrix3::new(
         xx - x * x,

@@ -204,7 +204,10 @@ impl<'a> Prefix<'a> {
         let n = (hi + 1).checked_sub(lo)? as f64;
         let (a, b) = (self.sums.get(hi + 1)?, self.sums.get(lo)?);
         let scatter = scatter_of_sums(n, std::array::from_fn(|k| a[k] - b[k]));
-        let dir = (self.pts.get(hi)?.p - self.pts.get(lo)?.p).try_normalize(1e-12)?;
+        let chord = self.pts.get(hi)?.p - self.pts.get(lo)?.p;
+        let len = chord.norm();
+        // (as `try_normalize(1e-12)`, with one division instead of three)
+        let dir = (len > 1e-12).then(|| chord * (1.0 / len))?;
         Some(Window::new(scatter, dir))
     }
 
@@ -255,8 +258,9 @@ impl Window {
         if r.is_nan() || r <= 0.0 {
             return f64::INFINITY;
         }
-        let l1 = self.scatter_dir.norm_squared() / r;
-        (self.scatter.trace() - l1).max(0.0) / l1
+        // `(trace - l1) / l1` with `l1 = |S d|^2 / r`, in one division
+        let sd2 = self.scatter_dir.norm_squared();
+        (self.scatter.trace() * r - sd2).max(0.0) / sd2
     }
 
     /// `fit()` would be straight within `ratio` plus `dev_m` ([`Fit::is_straight`]): decided
@@ -325,20 +329,18 @@ fn half_window(steps: &[(Step, f64)], i: usize, cfg: &ChannelConfig) -> usize {
         let &(s, d) = steps.get(k)?;
         (s == Step::Continuous).then_some(d)
     };
-    let (mut sum, mut n) = (0.0, 0usize);
-    for d in [i.checked_sub(1).and_then(gap), gap(i)]
-        .into_iter()
-        .flatten()
-    {
-        sum += d;
-        n += 1;
-    }
-    let spacing = sum / n.max(1) as f64;
+    let (sum, n) = match (i.checked_sub(1).and_then(gap), gap(i)) {
+        (Some(a), Some(b)) => (a + b, 2.0),
+        (Some(d), None) | (None, Some(d)) => (d, 1.0),
+        (None, None) => (0.0, 0.0),
+    };
     let lo = cfg.min_half_window.max(2);
-    if spacing <= 0.0 {
+    // no spacing (or no neighbour in the segment): the shortest window
+    if sum.is_nan() || sum <= 0.0 {
         return lo;
     }
-    let k = crate::spatial::ceil_i64(cfg.arm_length_m / spacing).max(0) as usize;
+    // `arm / spacing` with `spacing = sum / n`, in one division
+    let k = crate::spatial::ceil_i64(cfg.arm_length_m * n / sum).max(0) as usize;
     k.clamp(lo, cfg.max_half_window.max(lo))
 }
 
@@ -497,7 +499,7 @@ fn arm_is_clean(
 
 fn is_grazing(pts: &[ChannelPt], at: usize, dir: &Vector3<f64>, cfg: &ChannelConfig) -> bool {
     pts.get(at)
-        .is_none_or(|c| (dir.dot(&c.p) / c.range).abs() > cfg.grazing_max_cos)
+        .is_none_or(|c| dir.dot(&c.p).abs() > cfg.grazing_max_cos * c.range)
 }
 
 /// The centred-window test: plane (straight) or line edge (bent, two straight arms).
