@@ -51,14 +51,11 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
     let render_s = step.lap();
     // The map files are written (one thread) while its quality is measured (the others).
     let (maps, quality) = rayon::join(
+        || timed(|| write_map(dir, "map", &cloud)),
         || {
-            let mut clock = Stopwatch::start();
-            write_map(dir, "map", &cloud).map(|v| (v, clock.lap()))
-        },
-        || {
-            let mut clock = Stopwatch::start();
-            crate::eval::map_quality::map_quality(&cloud.positions, &ctx.config.map_quality)
-                .map(|v| (v, clock.lap()))
+            timed(|| {
+                crate::eval::map_quality::map_quality(&cloud.positions, &ctx.config.map_quality)
+            })
         },
     );
     let (maps, write_s) = maps?;
@@ -97,18 +94,20 @@ pub fn write_all(dir: &Path, output: &RunOutput, ctx: &RunContext<'_>) -> Result
 fn write_map(dir: &Path, stem: &str, cloud: &super::MapCloud) -> Result<Vec<PathBuf>> {
     let ply = dir.join(format!("{stem}.ply"));
     let laz = dir.join(format!("{stem}.laz"));
-    let timed = |write: &dyn Fn() -> Result<()>| {
-        let mut clock = Stopwatch::start();
-        write().map(|()| clock.lap())
-    };
     let (p, l) = rayon::join(
-        || timed(&|| super::ply::write(&ply, cloud)),
-        || timed(&|| super::las::write(&laz, cloud)),
+        || timed(|| super::ply::write(&ply, cloud)),
+        || timed(|| super::las::write(&laz, cloud)),
     );
     // (errors first: the arguments of a disabled `debug!` are not evaluated)
-    let (ply_s, laz_s) = (p?, l?);
+    let (((), ply_s), ((), laz_s)) = (p?, l?);
     tracing::debug!("output: {stem}.ply {ply_s:.3} s beside {stem}.laz {laz_s:.3} s");
     Ok(vec![ply, laz])
+}
+
+/// `f`'s result and how long it took (s), for the output stage's debug log.
+fn timed<T>(f: impl FnOnce() -> Result<T>) -> Result<(T, f64)> {
+    let mut clock = Stopwatch::start();
+    f().map(|v| (v, clock.lap()))
 }
 
 /// A rig name as a file-name part: ASCII letters, digits, `-` and `_` kept, others `_`.
