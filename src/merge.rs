@@ -110,40 +110,42 @@ pub fn merge_features(
     Ok(frame)
 }
 
-/// Near cut, bad-frame check and body-frame transform of one LiDAR's features.
+/// Near cut, bad-frame check and body-frame transform of one LiDAR's features, in one pass
+/// over each list (the kept features go straight into the frame, transformed).
 fn add_sensor(frame: &mut MergedFrame, set: &FeatureSet, lidar: &LidarCalib, params: &MergeParams) {
-    let edges = near_cut(&set.edges, params.near_points_m);
-    let planes = near_cut(&set.planes, params.near_points_m);
-    let bad = params.reject_bad_frames
-        && lidar.kind == LidarKind::SolidState
-        && edges.len() < params.min_edges;
+    let beyond = |p: &&FeaturePoint| p.xyz.norm() >= params.near_points_m;
+    let edges = set.edges.iter().filter(beyond).count();
+    let bad =
+        params.reject_bad_frames && lidar.kind == LidarKind::SolidState && edges < params.min_edges;
+    let planes = if bad {
+        set.planes.iter().filter(beyond).count()
+    } else {
+        let to_body = |p: &FeaturePoint| FeaturePoint {
+            xyz: lidar.body_from_lidar.transform_point(&p.xyz.into()).coords,
+            ..*p
+        };
+        frame
+            .edges
+            .extend(set.edges.iter().filter(beyond).map(to_body));
+        let before = frame.planes.len();
+        frame
+            .planes
+            .extend(set.planes.iter().filter(beyond).map(to_body));
+        frame.planes.len() - before
+    };
     frame.per_sensor.push(SensorCounts {
         sensor: set.sensor,
-        edges: edges.len(),
-        planes: planes.len(),
+        edges,
+        planes,
         merged: !bad,
     });
     if bad {
         frame.bad_frames.push(BadFrame {
             sensor: set.sensor,
-            edges: edges.len(),
+            edges,
             min_edges: params.min_edges,
         });
-        return;
     }
-    let to_body = |mut p: FeaturePoint| {
-        p.xyz = lidar.body_from_lidar.transform_point(&p.xyz.into()).coords;
-        p
-    };
-    frame.edges.extend(edges.into_iter().map(to_body));
-    frame.planes.extend(planes.into_iter().map(to_body));
-}
-
-fn near_cut(points: &[FeaturePoint], near_m: f64) -> Vec<FeaturePoint> {
-    // sized for all: most points are beyond the cut, and a filtered collect grows by doubling
-    let mut kept = Vec::with_capacity(points.len());
-    kept.extend(points.iter().filter(|p| p.xyz.norm() >= near_m).copied());
-    kept
 }
 
 /// Pushes one `bad_frame` warning per rejected LiDAR frame.
