@@ -26,6 +26,9 @@ pub struct MapQualityParams {
     /// Points with fewer neighbours (itself included) are skipped.
     pub min_neighbors: usize,
     /// Evaluate at most this many points (an even stride over the map; all neighbours count).
+    /// 50 000 strided queries give the means of 200 000 to within 0.007 nats (MME), 0.8 %
+    /// (MPV) and 0.03 mm (wall residual) on the simulator's office and hall maps, at a
+    /// quarter of the queries (docs/benchmarks.md, thirty-first session).
     pub max_points: usize,
     /// A neighbourhood is planar when its middle eigenvalue exceeds this times the smallest.
     pub planarity_ratio: f64,
@@ -38,7 +41,7 @@ impl Default for MapQualityParams {
         MapQualityParams {
             radius_m: 0.3,
             min_neighbors: 10,
-            max_points: 200_000,
+            max_points: 50_000,
             planarity_ratio: 25.0,
             wall_max_normal_z: 0.2,
         }
