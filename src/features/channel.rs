@@ -708,14 +708,34 @@ pub(crate) fn select(
 /// Edge candidates of a sector: (rank, -bend, index, label).
 type EdgeCandidate = (u8, f64, usize, FeatureLabel);
 
-/// A sector's edge and plane candidates (plane: score, index), and the copies [`keep_best`]
+/// A sector's edge and plane candidates (plane: [`plane_rank`]), and the copies [`keep_best`]
 /// selects on.
 #[derive(Default)]
 struct Candidates {
     edges: Vec<EdgeCandidate>,
-    planes: Vec<(f64, usize)>,
+    planes: Vec<u128>,
     edges_copy: Vec<EdgeCandidate>,
-    planes_copy: Vec<(f64, usize)>,
+    planes_copy: Vec<u128>,
+}
+
+/// A plane candidate's rank as one integer: its score in `f64::total_cmp` order in the high
+/// half, its index in the low half (the tie-break). Selecting on plain integers costs a few
+/// instructions per comparison where the (score, index) pair's comparator cost many: a ring
+/// sector ranks a few hundred candidates, and every sector of every sweep does.
+fn plane_rank(score: f64, index: usize) -> u128 {
+    let bits = score.to_bits();
+    // negative values reversed, positive ones above them: the order of `total_cmp`
+    let ordered = if bits >> 63 == 1 {
+        !bits
+    } else {
+        bits | (1 << 63)
+    };
+    (u128::from(ordered) << 64) | index as u128
+}
+
+/// The index [`plane_rank`] carries.
+fn ranked_index(rank: u128) -> usize {
+    rank as u64 as usize
 }
 
 fn select_sector(
@@ -742,7 +762,7 @@ fn select_sector(
             (Some(l), _) if cfg.use_breaks || l != FeatureLabel::Break => {
                 e.push((u8::from(l != FeatureLabel::Break), -pe.bend, lo + j, l));
             }
-            (None, Some(score)) => p.push((score, lo + j)),
+            (None, Some(score)) => p.push(plane_rank(score, lo + j)),
             _ => {}
         }
     }
@@ -750,10 +770,8 @@ fn select_sector(
         a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2))
     });
     edges.extend(e.iter().map(|&(_, _, i, l)| (i, l)));
-    keep_best(p, cfg.max_planes_per_sector, planes_copy, |a, b| {
-        a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
-    });
-    planes.extend(p.iter().map(|&(_, i)| i));
+    keep_best(p, cfg.max_planes_per_sector, planes_copy, u128::cmp);
+    planes.extend(p.iter().map(|&r| ranked_index(r)));
 }
 
 /// Keeps the `cap` smallest items of `v` under the total order `cmp`, in their order in `v`:
@@ -805,6 +823,35 @@ mod tests {
                 }
             })
             .collect()
+    }
+
+    #[test]
+    fn plane_rank_orders_as_the_score_then_the_index() {
+        let scores = [
+            f64::NAN,
+            f64::INFINITY,
+            2.5e-3,
+            1e-300,
+            0.0,
+            -0.0,
+            -1e-3,
+            f64::NEG_INFINITY,
+            -f64::NAN,
+            2.5e-3,
+        ];
+        let pairs: Vec<(f64, usize)> = scores
+            .iter()
+            .copied()
+            .zip([7, 3, 9, 0, 5, 1, 8, 2, 6, 4])
+            .collect();
+        for a in &pairs {
+            for b in &pairs {
+                let want = a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+                let got = plane_rank(a.0, a.1).cmp(&plane_rank(b.0, b.1));
+                assert_eq!(got, want, "{a:?} against {b:?}");
+            }
+            assert_eq!(ranked_index(plane_rank(a.0, a.1)), a.1);
+        }
     }
 
     #[test]

@@ -371,7 +371,7 @@ fn group_channels(points: &[LidarPoint], cfg: &ChannelConfig) -> Vec<(u16, Vec<C
         .map(|lp| usize::from(lp.ring) + 1)
         .max()
         .unwrap_or(0);
-    let parts: Vec<Vec<Vec<ChannelPt>>> = points
+    let parts: Vec<Vec<ChannelPart>> = points
         .par_chunks(GROUP_CHUNK)
         .enumerate()
         .map(|(part, chunk)| {
@@ -381,14 +381,16 @@ fn group_channels(points: &[LidarPoint], cfg: &ChannelConfig) -> Vec<(u16, Vec<C
                     *c += 1;
                 }
             }
-            let mut by_ring: Vec<Vec<ChannelPt>> =
-                counts.iter().map(|&n| Vec::with_capacity(n)).collect();
+            let mut by_ring: Vec<ChannelPart> = counts
+                .iter()
+                .map(|&n| ChannelPart::with_capacity(n))
+                .collect();
             for (j, lp) in chunk.iter().enumerate() {
                 if let (Some((p, range)), Some(ch)) =
                     (valid(lp), by_ring.get_mut(usize::from(lp.ring)))
                 {
                     let src = part * GROUP_CHUNK + j;
-                    ch.push(ChannelPt { p, range, src });
+                    ch.push(ChannelPt { p, range, src }, lp.t);
                 }
             }
             by_ring
@@ -398,21 +400,62 @@ fn group_channels(points: &[LidarPoint], cfg: &ChannelConfig) -> Vec<(u16, Vec<C
     (0..slots)
         .into_par_iter()
         .filter_map(|ring| {
-            let of_ring = || parts.iter().filter_map(move |p| p.get(ring));
-            let n: usize = of_ring().map(Vec::len).sum();
+            let of_ring = || {
+                parts
+                    .iter()
+                    .filter_map(move |p| p.get(ring))
+                    .filter(|p| !p.pts.is_empty())
+            };
+            let n: usize = of_ring().map(|p| p.pts.len()).sum();
             if n == 0 {
                 return None;
             }
             let mut pts = Vec::with_capacity(n);
+            let mut in_order = true;
+            let mut last_t = None;
             for p in of_ring() {
-                pts.extend_from_slice(p);
+                pts.extend_from_slice(&p.pts);
+                // (input order within a part, and parts in input order: the ties are in order)
+                in_order &= p.in_order && last_t.is_none_or(|t| t <= p.first_t);
+                last_t = Some(p.last_t);
             }
-            if !pts.is_sorted_by_key(time) {
+            if !in_order {
                 pts.sort_by_key(time);
             }
             Some((ring as u16, pts))
         })
         .collect()
+}
+
+/// One part's points of one channel (in input order) and what tells, without reading the input
+/// again, whether they are in time order: the times of the first and last, and whether each
+/// came no earlier than the one before.
+struct ChannelPart {
+    pts: Vec<ChannelPt>,
+    first_t: Stamp,
+    last_t: Stamp,
+    in_order: bool,
+}
+
+impl ChannelPart {
+    fn with_capacity(n: usize) -> ChannelPart {
+        ChannelPart {
+            pts: Vec::with_capacity(n),
+            first_t: Stamp(0),
+            last_t: Stamp(0),
+            in_order: true,
+        }
+    }
+
+    fn push(&mut self, c: ChannelPt, t: Stamp) {
+        if self.pts.is_empty() {
+            self.first_t = t;
+        } else if t < self.last_t {
+            self.in_order = false;
+        }
+        self.last_t = t;
+        self.pts.push(c);
+    }
 }
 
 /// Solid-state plane and line-edge decisions from a 3D neighbourhood over the whole sweep.

@@ -385,6 +385,37 @@ fn extraction_is_deterministic_across_thread_counts() {
     assert_eq!(a, b);
 }
 
+#[test]
+fn extraction_does_not_depend_on_the_input_order() {
+    // 16 rings of ~350 points: more than one of the grouping's 4 096-point parts
+    let elev: Vec<f64> = (0..16).map(|r| -7.5 + r as f64).collect();
+    let ring_major = ring_scan(&corner_scene(), &elev, (10.0, 80.0, 0.2), 0.01);
+    assert!(ring_major.len() > 4096, "{} points", ring_major.len());
+    let want = spinning(&ring_major);
+    assert!(want.planes.len() > 2000, "{} planes", want.planes.len());
+    assert!(!want.edges.is_empty(), "no edges");
+    // as a spinning LiDAR fires: by time, the rings of one azimuth together
+    let mut firing = ring_major.clone();
+    firing.sort_by_key(|p| (p.t, p.ring));
+    // the grouping's first part holds the last 4 096 points, the second the rest: each part in
+    // time order, the two out of order
+    let cut = firing.len() - 4096;
+    let rotated: Vec<LidarPoint> = firing[cut..]
+        .iter()
+        .chain(&firing[..cut])
+        .copied()
+        .collect();
+    // every ring backwards
+    let reversed: Vec<LidarPoint> = ring_major.iter().rev().copied().collect();
+    for (name, pts) in [
+        ("firing", firing),
+        ("rotated", rotated),
+        ("reversed", reversed),
+    ] {
+        assert_eq!(spinning(&pts), want, "{name} order");
+    }
+}
+
 fn with_refinement(refine: bool) -> FeatureParams {
     let mut params = FeatureParams::default();
     params.spinning.refine_edges = refine;
