@@ -618,6 +618,7 @@ fn count(points: &[FeaturePoint], label: FeatureLabel) -> usize {
     points.iter().filter(|p| p.label == label).count()
 }
 
+#[inline(always)]
 fn feature_point(
     sensor: SensorId,
     ring: u16,
