@@ -474,7 +474,7 @@ fn confirm_in_3d(
 }
 
 /// Plane-block eigenvalues already computed for one channel, by (band, first cell).
-type PlaneBlocks = rustc_hash::FxHashMap<(usize, [i32; 3]), Option<[f64; 3]>>;
+type PlaneBlocks = rustc_hash::FxHashMap<(usize, moments::CellKey), Option<[f64; 3]>>;
 
 /// The sweep-wide 3D neighbourhood used by the solid-state tests.
 struct Neighbourhood<'a> {
@@ -524,7 +524,7 @@ impl Neighbourhood<'_> {
             let min = self.params.min_cell_points;
             let block = self.grid.plane_block(&c.p, c.range);
             let eig = *blocks
-                .entry(block)
+                .entry((block.0, moments::CellKey(block.1)))
                 .or_insert_with(|| self.grid.block_eigenvalues(block.0, block.1, min));
             let Some([_, l2, l3]) = eig else {
                 continue;

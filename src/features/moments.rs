@@ -19,6 +19,7 @@
 use crate::spatial::{scatter_of_sums, sym3_eigenvalues};
 use nalgebra::{Matrix3, Vector3};
 use rustc_hash::FxHashMap;
+use std::hash::{Hash, Hasher};
 
 /// Range below which cells are `cell_m`; each doubling beyond doubles the cell.
 const FIRST_BAND_M: f64 = 20.0;
@@ -69,12 +70,25 @@ pub(crate) struct MomentGrid {
     bands: Vec<Cells>,
 }
 
+/// A cell's integer coordinates, hashed as one word: the derived hash of a `[i32; 3]` hashes a
+/// length and then a 12-byte slice, several times the work, for each of the grid's ~40 000
+/// inserts and lookups per Livox sweep. Only the hash is cheaper: keys still compare whole.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct CellKey(pub [i32; 3]);
+
+impl Hash for CellKey {
+    fn hash<H: Hasher>(&self, state: &mut H) {
+        let [x, y, z] = self.0.map(|c| u64::from(c as u32));
+        state.write_u64(x ^ y.rotate_left(21) ^ z.rotate_left(42));
+    }
+}
+
 /// The cells of one band: their moments in the order the cells were first seen, and where each
 /// cell's are. Successive points of a line mostly fall in the cell of the point before, which
 /// is then added to without a hash lookup ([`MomentGrid::new`]).
 #[derive(Default)]
 struct Cells {
-    index: FxHashMap<[i32; 3], u32>,
+    index: FxHashMap<CellKey, u32>,
     moments: Vec<Moments>,
 }
 
@@ -101,15 +115,15 @@ impl Cells {
     /// `u32::MAX` cells.
     fn slot(&mut self, key: [i32; 3]) -> Option<usize> {
         let next = u32::try_from(self.moments.len()).ok()?;
-        let slot = *self.index.entry(key).or_insert(next);
+        let slot = *self.index.entry(CellKey(key)).or_insert(next);
         if slot == next {
             self.moments.push(Moments::default());
         }
         Some(slot as usize)
     }
 
-    fn get(&self, key: &[i32; 3]) -> Option<&Moments> {
-        self.moments.get(*self.index.get(key)? as usize)
+    fn get(&self, key: [i32; 3]) -> Option<&Moments> {
+        self.moments.get(*self.index.get(&CellKey(key))? as usize)
     }
 }
 
@@ -265,7 +279,7 @@ impl MomentGrid {
             for dy in 0..2 {
                 for dz in 0..2 {
                     let key = [base[0] + dx, base[1] + dy, base[2] + dz];
-                    if let Some(c) = cells.get(&key) {
+                    if let Some(c) = cells.get(key) {
                         m.add(c);
                     }
                 }
