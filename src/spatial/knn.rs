@@ -257,9 +257,15 @@ fn build(items: &mut [Item], node: usize, splits: &mut [Split]) {
         2
     };
     let mid = items.len() / 2;
-    items.select_nth_unstable_by(mid, |a, b| {
-        a.p[axis].total_cmp(&b.p[axis]).then(a.index.cmp(&b.index))
-    });
+    // one comparator per axis, so the coordinate is read at a fixed offset
+    fn by<const A: usize>(a: &Item, b: &Item) -> std::cmp::Ordering {
+        a.p[A].total_cmp(&b.p[A]).then(a.index.cmp(&b.index))
+    }
+    match axis {
+        0 => items.select_nth_unstable_by(mid, by::<0>),
+        1 => items.select_nth_unstable_by(mid, by::<1>),
+        _ => items.select_nth_unstable_by(mid, by::<2>),
+    };
     let value = items.get(mid).map_or(0.0, |t| t.p[axis]);
     if let Some(s) = splits.get_mut(node) {
         *s = Split {
