@@ -127,11 +127,14 @@ impl KdTree {
         ) else {
             return;
         };
+        // the bound changes only when a point is taken
+        let mut bound = best.bound();
         for (((&x, &y), &z), &i) in x.iter().zip(y).zip(z).zip(index) {
             let (dx, dy, dz) = (x - q[0], y - q[1], z - q[2]);
             let d2 = dx * dx + dy * dy + dz * dz;
-            if d2 <= best.bound() {
+            if d2 <= bound {
                 best.offer(d2, i);
+                bound = best.bound();
             }
         }
     }
