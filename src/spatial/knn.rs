@@ -83,7 +83,7 @@ impl KdTree {
         let mut best = Best {
             found: out,
             k,
-            max_dist2,
+            bound: max_dist2,
         };
         self.search(q, 0, 0, self.len(), &mut best);
     }
@@ -169,15 +169,14 @@ impl Collector for Nearest {
 struct Best<'a> {
     found: &'a mut Vec<Neighbour>,
     k: usize,
-    max_dist2: f64,
+    /// The `k`-th distance once `k` are found, the caller's bound before (kept by `offer`: the
+    /// search reads it at every node and leaf point).
+    bound: f64,
 }
 
 impl Collector for Best<'_> {
     fn bound(&self) -> f64 {
-        match self.found.get(self.k - 1) {
-            Some(last) => last.dist2,
-            None => self.max_dist2,
-        }
+        self.bound
     }
 
     fn offer(&mut self, dist2: f64, index: u32) {
@@ -200,6 +199,9 @@ impl Collector for Best<'_> {
         while at > 0 && self.found.get(at - 1).is_some_and(after) {
             self.found.swap(at - 1, at);
             at -= 1;
+        }
+        if let Some(last) = self.found.get(self.k - 1) {
+            self.bound = last.dist2;
         }
     }
 }
