@@ -165,7 +165,8 @@ impl<'a> Prefix<'a> {
         let mut sums = Vec::with_capacity(pts.len() + 1);
         let mut acc = [0.0; 9];
         sums.push(acc);
-        for c in pts {
+        // (an `extend` over the slice: one capacity check, not one per point)
+        sums.extend(pts.iter().map(|c| {
             let [x, y, z] = (c.p - origin).into();
             for (a, v) in acc
                 .iter_mut()
@@ -173,8 +174,8 @@ impl<'a> Prefix<'a> {
             {
                 *a += v;
             }
-            sums.push(acc);
-        }
+            acc
+        }));
         Prefix { sums, origin, pts }
     }
 
@@ -371,12 +372,10 @@ fn segment_ids(steps: &[(Step, f64)]) -> Vec<usize> {
     let mut ids = Vec::with_capacity(steps.len() + 1);
     let mut id = 0usize;
     ids.push(id);
-    for &(s, _) in steps {
-        if s != Step::Continuous {
-            id += 1;
-        }
-        ids.push(id);
-    }
+    ids.extend(steps.iter().map(|&(s, _)| {
+        id += usize::from(s != Step::Continuous);
+        id
+    }));
     ids
 }
 
@@ -390,11 +389,13 @@ fn mark_jumps(
     ev: &mut [PointEval],
     refined: &mut Vec<Vector3<f64>>,
 ) {
-    for (i, pair) in pts.windows(2).enumerate() {
-        let [a, b] = pair else { continue };
-        if steps.get(i).map(|s| s.0) != Some(Step::Jump) {
+    for (i, &(kind, _)) in steps.iter().enumerate() {
+        if kind != Step::Jump {
             continue;
         }
+        let (Some(a), Some(b)) = (pts.get(i), pts.get(i + 1)) else {
+            continue;
+        };
         // near side: i (arm goes backwards) or i + 1 (arm goes forwards)
         let (near, far, dir_back) = if a.range < b.range {
             (i, i + 1, true)
