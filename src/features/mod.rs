@@ -491,9 +491,17 @@ impl Neighbourhood<'_> {
             }
         }
         // A line's trace crosses the same plane block many times: its eigenvalues once each.
-        let mut blocks = PlaneBlocks::default();
+        // Sized for the candidates the sectors test (about `2 cap` each, `sector_planes`), so
+        // the table seldom grows while it fills (grown from empty it rehashed about nine
+        // times per channel). Only lookups read it: its size changes nothing but time.
+        let cap = cfg.max_planes_per_sector;
+        let tested = cfg
+            .sectors
+            .saturating_mul(cap.saturating_mul(2).saturating_add(1));
+        let mut blocks =
+            PlaneBlocks::with_capacity_and_hasher(tested.min(pts.len()), Default::default());
         for (lo, hi) in cfg.sector_ranges(pts.len()) {
-            self.sector_planes(pts, ev, lo, hi, cfg.max_planes_per_sector, &mut blocks);
+            self.sector_planes(pts, ev, lo, hi, cap, &mut blocks);
         }
     }
 

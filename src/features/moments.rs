@@ -127,22 +127,24 @@ impl Cells {
     }
 }
 
-std::thread_local! {
-    /// The band tables of the last grid dropped on this thread, emptied: the next sweep's grid
-    /// fills them instead of growing new tables from empty (several rehashes per sweep, each
-    /// on freshly faulted pages). Only lookups read a grid, so its tables' capacity changes
-    /// nothing but time.
-    static SPARE_BANDS: std::cell::RefCell<Vec<Cells>> = const { std::cell::RefCell::new(Vec::new()) };
-}
+/// Spare band tables of grids already dropped, emptied: a new sweep's grid fills a set of
+/// them instead of growing new tables from empty (several rehashes per sweep, each on freshly
+/// faulted pages). Shared by all threads: a grid is often built on one pool thread and dropped
+/// on another (it is built beside the channel analysis, `rayon::join`), so spares kept per
+/// thread were mostly on the wrong one. Only lookups read a grid, so its tables' capacity
+/// changes nothing but time.
+static SPARE_BANDS: std::sync::Mutex<Vec<Vec<Cells>>> = std::sync::Mutex::new(Vec::new());
 
-/// Emptied band tables for a new grid: this thread's spares when it has them.
+/// Sets of spare tables kept at most (one per grid alive at a time: one per solid-state
+/// LiDAR whose sweeps are extracted side by side).
+const MAX_SPARE_SETS: usize = 4;
+
+/// Emptied band tables for a new grid: a spare set when there is one.
 fn take_spare_bands() -> Vec<Cells> {
     let mut bands = SPARE_BANDS
-        .try_with(|s| {
-            s.try_borrow_mut()
-                .map(|mut v| std::mem::take(&mut *v))
-                .unwrap_or_default()
-        })
+        .lock()
+        .ok()
+        .and_then(|mut spares| spares.pop())
         .unwrap_or_default();
     bands.truncate(BANDS);
     for b in &mut bands {
@@ -161,12 +163,11 @@ impl Drop for MomentGrid {
                 b.shrink_to(2 * b.len());
             }
         }
-        // when the thread is exiting the tables are simply freed
-        let _ = SPARE_BANDS.try_with(|s| {
-            if let Ok(mut v) = s.try_borrow_mut() {
-                *v = bands;
-            }
-        });
+        if let Ok(mut spares) = SPARE_BANDS.lock()
+            && spares.len() < MAX_SPARE_SETS
+        {
+            spares.push(bands);
+        }
     }
 }
 
