@@ -500,23 +500,25 @@ impl Neighbourhood<'_> {
             .saturating_mul(cap.saturating_mul(2).saturating_add(1));
         let mut blocks =
             PlaneBlocks::with_capacity_and_hasher(tested.min(pts.len()), Default::default());
+        let mut cands = Vec::new();
         for (lo, hi) in cfg.sector_ranges(pts.len()) {
-            self.sector_planes(pts, ev, lo, hi, cap, &mut blocks);
+            self.sector_planes(pts, ev, (lo, hi), cap, &mut blocks, &mut cands);
         }
     }
 
-    /// Tests plane candidates spread evenly over the sector until `cap` are accepted (so the
-    /// accepted planes are spread over the sector, not clustered on its flattest wall).
+    /// Tests plane candidates spread evenly over the sector `lo..hi` until `cap` are accepted
+    /// (so the accepted planes are spread over the sector, not clustered on its flattest
+    /// wall). `cands`: a vector to hold the candidates, reused across sectors.
     fn sector_planes(
         &self,
         pts: &[ChannelPt],
         ev: &mut [PointEval],
-        lo: usize,
-        hi: usize,
+        (lo, hi): (usize, usize),
         cap: usize,
         blocks: &mut PlaneBlocks,
+        cands: &mut Vec<usize>,
     ) {
-        let mut cands: Vec<usize> = Vec::with_capacity(hi.saturating_sub(lo));
+        cands.clear();
         cands
             .extend((lo..hi).filter(|&i| ev.get(i).is_some_and(|e| e.usable && e.label.is_none())));
         let step = (cands.len() / (2 * cap).max(1)).max(1);
