@@ -83,27 +83,13 @@ impl Hash for CellKey {
     }
 }
 
-/// The cells of one band, stored by aligned 2x2x2 block (the plane neighbourhood): each block's
-/// eight cells' moments side by side (an unvisited cell holds none, `n == 0`), the blocks in
-/// the order they were first seen, and where each block's are. A plane test then reads one
-/// block instead of looking up eight cells, and successive points of a line stay in the block
-/// of the point before, which is then added to without a hash lookup ([`MomentGrid::new`]),
-/// more often than in its cell.
+/// The cells of one band: their moments in the order the cells were first seen, and where each
+/// cell's are. Successive points of a line mostly fall in the cell of the point before, which
+/// is then added to without a hash lookup ([`MomentGrid::new`]).
 #[derive(Default)]
 struct Cells {
     index: FxHashMap<CellKey, u32>,
-    /// `BLOCK_CELLS` per block, the cell `(dx, dy, dz)` of a block at `4 dx + 2 dy + dz`.
     moments: Vec<Moments>,
-}
-
-/// Cells per block.
-const BLOCK_CELLS: usize = 8;
-
-/// The block of a cell (its aligned 2x2x2 block: the cell's key halved, rounded down) and the
-/// cell's place in it.
-fn block_of(key: [i32; 3]) -> ([i32; 3], usize) {
-    let [x, y, z] = key.map(|c| (c & 1) as usize);
-    (key.map(|c| c >> 1), 4 * x + 2 * y + z)
 }
 
 impl Cells {
@@ -112,43 +98,32 @@ impl Cells {
         self.moments.clear();
     }
 
-    /// Blocks held.
     fn len(&self) -> usize {
-        self.index.len()
+        self.moments.len()
     }
 
     fn shrink_to(&mut self, n: usize) {
         self.index.shrink_to(n);
-        self.moments.shrink_to(n * BLOCK_CELLS);
+        self.moments.shrink_to(n);
     }
 
     fn capacity(&self) -> usize {
         self.index.capacity()
     }
 
-    /// Where block `block`'s cells' moments begin, new (empty) if the block was not seen yet;
-    /// `None` only past `u32::MAX` blocks.
-    fn block_slot(&mut self, block: [i32; 3]) -> Option<usize> {
-        let next = u32::try_from(self.index.len()).ok()?;
-        let slot = *self.index.entry(CellKey(block)).or_insert(next);
+    /// The slot of `key`'s moments, new (empty) if the cell was not seen yet; `None` only past
+    /// `u32::MAX` cells.
+    fn slot(&mut self, key: [i32; 3]) -> Option<usize> {
+        let next = u32::try_from(self.moments.len()).ok()?;
+        let slot = *self.index.entry(CellKey(key)).or_insert(next);
         if slot == next {
-            self.moments
-                .resize(self.moments.len() + BLOCK_CELLS, Moments::default());
+            self.moments.push(Moments::default());
         }
-        Some(slot as usize * BLOCK_CELLS)
+        Some(slot as usize)
     }
 
-    /// The eight cells of block `block` (cell `(dx, dy, dz)` at `4 dx + 2 dy + dz`), if any of
-    /// them holds points.
-    fn block(&self, block: [i32; 3]) -> Option<&[Moments]> {
-        let start = *self.index.get(&CellKey(block))? as usize * BLOCK_CELLS;
-        self.moments.get(start..start + BLOCK_CELLS)
-    }
-
-    /// The moments of cell `key`, if it holds points.
     fn get(&self, key: [i32; 3]) -> Option<&Moments> {
-        let (block, at) = block_of(key);
-        self.block(block)?.get(at).filter(|m| m.n > 0)
+        self.moments.get(*self.index.get(&CellKey(key))? as usize)
     }
 }
 
@@ -216,23 +191,23 @@ impl MomentGrid {
             cell_m: cell_m.max(1e-3),
             bands: take_spare_bands(),
         };
-        // the block the last point went to: (band, block key, where its moments begin)
+        // the cell the last point went to: (band, key, slot)
         let mut last: Option<(usize, [i32; 3], usize)> = None;
         for (p, range) in points {
             let band = band_of(range);
-            let (block, at) = block_of(grid.key(p, band));
+            let key = grid.key(p, band);
             let Some(cells) = grid.bands.get_mut(band) else {
                 continue;
             };
-            let start = match last {
-                Some((b, k, start)) if b == band && k == block => Some(start),
-                _ => cells.block_slot(block),
+            let slot = match last {
+                Some((b, k, slot)) if b == band && k == key => Some(slot),
+                _ => cells.slot(key),
             };
-            let Some(start) = start else { continue };
-            if let Some(m) = cells.moments.get_mut(start + at) {
+            let Some(slot) = slot else { continue };
+            if let Some(m) = cells.moments.get_mut(slot) {
                 m.add_point(p);
             }
-            last = Some((band, block, start));
+            last = Some((band, key, slot));
         }
         grid
     }
@@ -301,22 +276,12 @@ impl MomentGrid {
     ) -> Option<[f64; 3]> {
         let cells = self.bands.get(band)?;
         let mut m = Moments::default();
-        if base.iter().all(|c| c & 1 == 0) {
-            // an aligned block (the plane neighbourhood) is stored whole, its cells in the
-            // order of the loop below
-            for c in cells.block(base.map(|c| c >> 1)).unwrap_or(&[]) {
-                if c.n > 0 {
-                    m.add(c);
-                }
-            }
-        } else {
-            for dx in 0..2 {
-                for dy in 0..2 {
-                    for dz in 0..2 {
-                        let key = [base[0] + dx, base[1] + dy, base[2] + dz];
-                        if let Some(c) = cells.get(key) {
-                            m.add(c);
-                        }
+        for dx in 0..2 {
+            for dy in 0..2 {
+                for dz in 0..2 {
+                    let key = [base[0] + dx, base[1] + dy, base[2] + dz];
+                    if let Some(c) = cells.get(key) {
+                        m.add(c);
                     }
                 }
             }
@@ -390,45 +355,6 @@ mod tests {
         let count: u32 = ordered.bands[0].moments.iter().map(|m| m.n).sum();
         let mixed_count: u32 = mixed.bands[0].moments.iter().map(|m| m.n).sum();
         assert_eq!((count, mixed_count), (3600, 3600));
-    }
-
-    #[test]
-    fn a_stored_block_sums_as_its_eight_cells_looked_up_one_by_one() {
-        // a tilted, curved sheet across many blocks of two bands, and some scattered points
-        let mut pts = grid_points(|a, b| Vector3::new(3.0 + 0.3 * a - 0.2 * b * b, a, b));
-        pts.extend(grid_points(|a, b| {
-            Vector3::new(18.0 + a, -1.0 + b, 0.5 * a)
-        }));
-        pts.extend((0..500).map(|i| {
-            let f = i as f64;
-            Vector3::new(5.0 + (f * 0.37).sin(), (f * 0.11).cos(), (f * 0.05).sin())
-        }));
-        let g = MomentGrid::new(pts.iter().map(|p| (p, p.norm())), 0.25);
-        let mut compared = 0;
-        for q in pts.iter().step_by(7) {
-            let (band, base) = g.plane_block(q, q.norm());
-            // the per-cell sum, in the stored block's order
-            let cells = &g.bands[band];
-            let mut m = Moments::default();
-            for dx in 0..2 {
-                for dy in 0..2 {
-                    for dz in 0..2 {
-                        if let Some(c) = cells.get([base[0] + dx, base[1] + dy, base[2] + dz]) {
-                            m.add(c);
-                        }
-                    }
-                }
-            }
-            let want = (m.n >= 3).then(|| sym3_eigenvalues(&m.scatter()).map(|l| l.max(0.0)));
-            let got = g.block_eigenvalues(band, base, 1);
-            assert_eq!(
-                got.map(|l| l.map(f64::to_bits)),
-                want.map(|l| l.map(f64::to_bits)),
-                "block {base:?} of band {band}"
-            );
-            compared += usize::from(got.is_some());
-        }
-        assert!(compared > 300, "only {compared} blocks held points");
     }
 
     #[test]
