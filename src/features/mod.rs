@@ -473,6 +473,10 @@ fn confirm_in_3d(
         .for_each(|((_, pts), ev)| nb.channel(pts, &mut ev.points, cfg));
 }
 
+/// A solid-state sector tests its plane candidates at a stride that leaves about this many
+/// per place of its plane cap (`Neighbourhood::sector_planes`).
+const PLANE_TESTS_PER_CAP: usize = 2;
+
 /// Plane-block eigenvalues already computed for one channel, by (band, first cell).
 type PlaneBlocks = rustc_hash::FxHashMap<(usize, moments::CellKey), Option<[f64; 3]>>;
 
@@ -491,13 +495,13 @@ impl Neighbourhood<'_> {
             }
         }
         // A line's trace crosses the same plane block many times: its eigenvalues once each.
-        // Sized for the candidates the sectors test (about `2 cap` each, `sector_planes`), so
-        // the table seldom grows while it fills (grown from empty it rehashed about nine
-        // times per channel). Only lookups read it: its size changes nothing but time.
+        // Sized for the candidates the sectors test (about `PLANE_TESTS_PER_CAP` per place
+        // each), so the table seldom grows while it fills (grown from empty it rehashed about
+        // nine times per channel). Only lookups read it: its size changes nothing but time.
         let cap = cfg.max_planes_per_sector;
         let tested = cfg
             .sectors
-            .saturating_mul(cap.saturating_mul(2).saturating_add(1));
+            .saturating_mul(cap.saturating_mul(PLANE_TESTS_PER_CAP).saturating_add(1));
         let mut blocks =
             PlaneBlocks::with_capacity_and_hasher(tested.min(pts.len()), Default::default());
         let mut cands = Vec::new();
@@ -521,7 +525,7 @@ impl Neighbourhood<'_> {
         cands.clear();
         cands
             .extend((lo..hi).filter(|&i| ev.get(i).is_some_and(|e| e.usable && e.label.is_none())));
-        let step = (cands.len() / (2 * cap).max(1)).max(1);
+        let step = (cands.len() / (PLANE_TESTS_PER_CAP * cap).max(1)).max(1);
         let mut accepted = 0;
         let noise2 = (1.5 * self.params.noise_m).powi(2);
         for &i in cands.iter().step_by(step) {
